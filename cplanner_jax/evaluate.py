@@ -27,6 +27,7 @@ import ml_collections
 import numpy as np
 
 from cplanner_jax import cli
+from cplanner_jax import tokenize
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import reader
 from cplanner_jax.sim import dynamics as dynamics_lib
@@ -36,6 +37,7 @@ from cplanner_jax.sim import waymax_adapter
 from cplanner_jax.sim.agents import expert
 from cplanner_jax.sim.config import SimConfig, sim_config_from
 from cplanner_jax.sim.metrics import episode
+from cplanner_jax.tokenize.config import TokenizerConfig
 
 POLICIES = ('expert', 'constant_velocity')
 STEP_METRICS = metrics_lib.PROTOCOL_METRICS
@@ -72,8 +74,10 @@ def make_policy(name: str, dynamics: dynamics_lib.DynamicsModel) -> Callable:
 def make_batch_rollout(sim_config: SimConfig, policy: Callable,
                        exact_offroad: bool = True,
                        thresholds=episode.ARRIVAL_THRESHOLDS,
-                       chunk_size: int = 4) -> Callable:
-  """Jitted `fn(scenarios [B], rngs [B]) -> dict` of per-scenario results.
+                       chunk_size: int = 4,
+                       tokenizer: TokenizerConfig | None = None) -> Callable:
+  """Jitted `fn(scenarios [B], rngs [B], params=None, statics=None) -> dict`
+  of per-scenario results.
 
   The output holds the SDC's per-step metrics (`[B, S + 1]` value / valid,
   computed for the SDC alone; `exact_offroad`: its off-road by the exact
@@ -82,19 +86,28 @@ def make_batch_rollout(sim_config: SimConfig, policy: Callable,
   vmapped `chunk_size` at a time and the chunks run one after the other
   (`lax.map`), which keeps a step's working set in cache: on 2 CPU cores
   chunks of 4 beat one vmap over 64 by several times.
+
+  With `tokenizer`, the policy observes the tokenizer's output built from
+  `statics [B]` (`tokenize.build_static_batch`), the learned planners'
+  observation; without, it observes the simulator state. `params` is the
+  policy's first argument (a planner's weights: a new checkpoint reuses the
+  compiled program).
   """
 
-  def one(scenario, rng):
+  def one(scenario, rng, params, static):
     metrics_fn = metrics_lib.make_sdc_metrics_fn(scenario, STEP_METRICS,
                                                  exact_offroad)
+    observation_fn = (None if tokenizer is None else
+                      tokenize.make_observation_fn(static, tokenizer))
     if sim_config.backend == 'waymax':
-      out = waymax_adapter.rollout(scenario, policy=policy, params=None,
+      out = waymax_adapter.rollout(scenario, policy=policy, params=params,
                                    rng=rng, config=sim_config,
-                                   metrics_fn=metrics_fn)
+                                   metrics_fn=metrics_fn,
+                                   observation_fn=observation_fn)
     else:
       out = env.rollout(env.reset(scenario, sim_config), policy=policy,
-                        params=None, rng=rng, config=sim_config,
-                        metrics_fn=metrics_fn)
+                        params=params, rng=rng, config=sim_config,
+                        metrics_fn=metrics_fn, observation_fn=observation_fn)
     sdc_metrics = out.metrics  # {name: [S + 1]}
     summary = episode.summarize_episode(sdc_metrics, thresholds)
     traj = out.final_state.sim_trajectory
@@ -104,8 +117,14 @@ def make_batch_rollout(sim_config: SimConfig, policy: Callable,
         'trajectory': {f: getattr(traj, f) for f in TRAJECTORY_FIELDS},
     }
 
-  return jax.jit(lambda scenarios, rngs: jax.lax.map(
-      lambda args: one(*args), (scenarios, rngs), batch_size=chunk_size))
+  def run(scenarios, rngs, params=None, statics=None):
+    if tokenizer is not None and statics is None:
+      raise ValueError('make_batch_rollout(tokenizer=...) needs the '
+                       "scenarios' statics (tokenize.build_static_batch)")
+    return jax.lax.map(lambda args: one(args[0], args[1], params, args[2]),
+                       (scenarios, rngs, statics), batch_size=chunk_size)
+
+  return jax.jit(run)
 
 
 def _batches(scenarios: Iterable[datatypes.Scenario], batch_size: int
@@ -155,7 +174,11 @@ def _aggregate(rows: list[dict], thresholds) -> dict:
                       if rows else None)
   out = {'count': len(rows), 'OR': mean('off_road'),
          'CR': mean('collision'), 'PR': mean('progress'),
-         'mAR': mean('mAR')}
+         'mAR': mean('mAR'),
+         # Episodes with a collision or an off-road event.
+         'failure': (100.0 * float(np.mean([r['off_road'] or r['collision']
+                                           for r in rows])) if rows else
+                     None)}
   for x in thresholds:
     out[f'AR@{x}'] = mean(f'ar_{x}')
   return out
@@ -169,7 +192,8 @@ def summarize(rows: list[dict], thresholds=episode.ARRIVAL_THRESHOLDS
                                thresholds)
               for name in episode.INTENTIONS}
   present = [agg for agg in by_class.values() if agg['count']]
-  keys = ['OR', 'CR', 'PR', 'mAR'] + [f'AR@{x}' for x in thresholds]
+  keys = ['OR', 'CR', 'PR', 'mAR', 'failure'] + [f'AR@{x}'
+                                                  for x in thresholds]
   class_mean = {k: (float(np.mean([a[k] for a in present])) if present
                     else None) for k in keys}
   class_mean['count'] = len(rows)
@@ -243,11 +267,8 @@ def evaluate(config: ml_collections.ConfigDict,
       if first_batch_seconds is None:
         first_batch_seconds = time.perf_counter() - t0
         jsonl = open(output_dir / 'per_scenario.jsonl', 'w')
-      intentions = episode.sdc_intention(batch.log_trajectory,
-                                         np.asarray(batch.sdc_index))
-      for i in range(real):
-        row = _row(batch, out, i, intentions[i], label, sim_config,
-                   thresholds)
+      for i, row in enumerate(batch_rows(batch, out, real, label,
+                                         sim_config, thresholds)):
         rows.append(row)
         jsonl.write(json.dumps(row) + '\n')
         if config.save_trajectories:
@@ -291,6 +312,16 @@ def evaluate(config: ml_collections.ConfigDict,
                 (f'{label} ({sim_config.agents}) intent.',
                  summary['intention_mean'])]))
   return summary
+
+
+def batch_rows(batch: datatypes.Scenario, out: dict, real: int, label: str,
+               sim_config: SimConfig, thresholds) -> list[dict]:
+  """The `per_scenario.jsonl` rows of the first `real` scenarios of a
+  batch, from `make_batch_rollout`'s output (host arrays)."""
+  intentions = episode.sdc_intention(batch.log_trajectory,
+                                     np.asarray(batch.sdc_index))
+  return [_row(batch, out, i, intentions[i], label, sim_config, thresholds)
+          for i in range(real)]
 
 
 def _row(batch, out, i, intention, label, sim_config, thresholds) -> dict:

@@ -73,6 +73,28 @@ def multistep_taus(schedule: generative.KarrasSchedule, steps: int
   return boundaries[jnp.asarray(picks, jnp.int32)]
 
 
+def decoder_net(planner: Planner, params: Any, encoding: Any):
+  """The network F of a generative planner on one scene encoding:
+  `net(x_scaled [*b, *c, A], t_input [*b, *c])`."""
+  return lambda x, t: planner.apply({'params': params}, encoding, x, t,
+                                    method=Planner.decode_network)
+
+
+def consistency_fn(planner: Planner, params: Any, encoding: Any,
+                   schedule: generative.KarrasSchedule):
+  """The consistency function `f(x, t)` of a planner on an encoding."""
+  net = decoder_net(planner, params, encoding)
+  return lambda x, t: generative.consistency_function(net, x, t, schedule)
+
+
+def denoiser_fn(planner: Planner, params: Any, encoding: Any,
+                edm: generative.EDMConfig):
+  """The EDM denoiser `D(x, sigma)` of a planner on an encoding."""
+  net = decoder_net(planner, params, encoding)
+  return lambda x, sigma: generative.edm_denoiser(
+      net, x, sigma, edm.sigma_data, edm.c_noise_scale)
+
+
 def sample_from_encoding(planner: Planner, params: Any, encoding: Any,
                          rng: jax.Array,
                          generative_config: generative.GenerativeConfig,
@@ -87,19 +109,15 @@ def sample_from_encoding(planner: Planner, params: Any, encoding: Any,
     return plan[..., None, :]
   batch = encoding.mask.shape[:-1]
   shape = batch + (config.num_candidates, space.dim)
-  net = lambda x, t: planner.apply(variables, encoding, x, t,
-                                   method=Planner.decode_network)
   if planner.kind == 'consistency':
     schedule = generative_config.consistency.schedule
-    fn = lambda x, t: generative.consistency_function(net, x, t, schedule)
+    fn = consistency_fn(planner, params, encoding, schedule)
     if config.steps == 1:
       return generative.sample_onestep(fn, rng, shape, schedule)
     taus = (jnp.asarray(config.taus, jnp.float32) if config.taus else
             multistep_taus(schedule, config.steps))
     return generative.sample_multistep(fn, rng, shape, schedule, taus)
-  edm = generative_config.edm
-  denoiser = lambda x, sigma: generative.edm_denoiser(
-      net, x, sigma, edm.sigma_data, edm.c_noise_scale)
+  denoiser = denoiser_fn(planner, params, encoding, generative_config.edm)
   solver = dataclasses.replace(generative_config.dpm_solver,
                                num_steps=config.steps)
   return generative.sample_dpm_solver(denoiser, rng, shape, solver)

@@ -149,12 +149,13 @@ def make_environment(config: SimConfig, sim_agent_controlled=None,
 
 def rollout(scenario: datatypes.Scenario, *, policy: Callable[..., Any],
             params: Any, rng: jax.Array, config: SimConfig = SimConfig(),
-            metrics_fn=None) -> sim_env.RolloutOutput:
+            metrics_fn=None, observation_fn=None) -> sim_env.RolloutOutput:
   """`env.rollout` semantics, stepping Waymax's environment instead.
 
   Args:
     scenario: one unbatched scenario (vmap for batches).
-    policy, params, rng, config, metrics_fn: as in `env.rollout`.
+    policy, params, rng, config, metrics_fn, observation_fn: as in
+      `env.rollout`.
   """
   waymax = import_waymax()
   ours = sim_env.reset(scenario, config)
@@ -165,7 +166,9 @@ def rollout(scenario: datatypes.Scenario, *, policy: Callable[..., Any],
 
   def body(carry, step_rng):
     current = from_waymax_state(carry, ours)
-    action = policy(params, current, step_rng)
+    observation = current if observation_fn is None else observation_fn(
+        current)
+    action = policy(params, observation, step_rng)
     sim_env.check_action(policy, action, ours.batch_shape, action_dim)
     action = sim_env.Action.create(action.data, action.valid)
     metrics = metrics_fn(current) if metrics_fn is not None else None

@@ -1,0 +1,33 @@
+"""The CPU demo: a small ConsistencyPlanner trained on the generated suite.
+
+    python -m cplanner_jax.data.generate --split train --num-scenarios 2000 \
+        --seed 0 --out data_cache/suite/train --workers 2
+    python -m cplanner_jax.data.generate --split validation \
+        --num-scenarios 200 --seed 0 --out data_cache/suite/validation \
+        --workers 2
+    python -m cplanner_jax.train --config configs/demo.py --workdir runs/demo
+
+The 'small' planner (2 encoder layers of width 64, 2 DiT blocks of width 64)
+with the paper's consistency loss and schedule, sized to train within 15
+minutes on 2 CPU cores. Its own budget: `num_train_steps` steps of
+`batch_size` scenarios x `data.frames_per_scenario` frames, OneCycleLR at a
+peak of 1e-3 (a short run needs a larger peak than the paper's 2e-4).
+`demo.get_config('mlp')` (or 'plant', 'diffusion') trains a baseline with
+the same data, steps and schedule: `--config=configs/demo.py:mlp`.
+"""
+
+from cplanner_jax.configs import training
+
+
+def get_config(kind: str = 'consistency'):
+  config = training.get_config(kind or 'consistency', 'small')
+  config.batch_size = 16
+  config.data.frames_per_scenario = 8
+  config.num_train_steps = 3000
+  config.eval_every = 1000
+  config.checkpoint_every = 500
+  config.log_every = 50
+  config.optimizer.learning_rate = 1e-3
+  config.ema_decay = 0.995
+  config.validation.num_scenarios = 32
+  return config

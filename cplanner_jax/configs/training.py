@@ -1,0 +1,107 @@
+"""The shared body of every training config (`configs/<name>.py`).
+
+    python -m cplanner_jax.train --config configs/demo.py --workdir DIR
+
+`get_config(kind, size)` is one planner kind at one model size with the
+project's training settings; the named configs (`consistency_planner`,
+`diffusion_planner`, `mlp_decoder`, `plant`, `demo`) edit its result. Every
+training config has `num_train_steps`, `batch_size`, `eval_every`,
+`checkpoint_every` and `seed` at the top level, under those names.
+
+Numbers the paper fixes (PAPER.md): Adam, initial lr 2e-4 with OneCycleLR,
+20 epochs over WOMD's 487,002 training scenarios, the L1 ('recon') loss, the
+Karras schedule. Open there, chosen here: the batch size, the clipping norm,
+the EMA decay, frames per scenario.
+"""
+
+import ml_collections
+
+from cplanner_jax.configs import evaluate as evaluate_config
+from cplanner_jax.configs import generative as generative_config
+from cplanner_jax.configs import planner as planner_config
+from cplanner_jax.configs import tokenizer as tokenizer_config
+
+# WOMD v1.1 training split (PAPER.md).
+WOMD_TRAIN_SCENARIOS = 487_002
+
+
+def get_config(kind: str = 'consistency',
+               size: str = 'paper') -> ml_collections.ConfigDict:
+  config = ml_collections.ConfigDict()
+  config.planner = planner_config.get_config(size)
+  config.planner.kind = kind
+  config.generative = generative_config.get_config()
+  config.tokenizer = tokenizer_config.get_config()
+
+  # Scenarios per optimiser step over all devices and processes (each gives
+  # `data.frames_per_scenario` samples); must divide by the device count.
+  config.batch_size = 256
+  config.num_epochs = 20  # PAPER.md; converted to steps below.
+  config.num_train_steps = config.num_epochs * WOMD_TRAIN_SCENARIOS // (
+      config.batch_size)
+  config.eval_every = 2000  # closed-loop validation period, steps
+  config.checkpoint_every = 1000  # steps
+  config.keep_checkpoints = 3  # the last N are kept (plus the best)
+  config.log_every = 50  # TensorBoard scalars period, steps
+  config.seed = 0
+
+  config.data = ml_collections.ConfigDict()
+  # Any reader spec: generated shards or real WOMD.
+  config.data.train_path = 'data_cache/suite/train/train.tfrecord*'
+  config.data.record_format = 'auto'  # 'auto' | 'example' | 'scenario'
+  # The TFDS array_record dataset is built here on first use (a changed
+  # source, padding or tokenizer builds a new one beside it).
+  config.data.tfds_dir = 'data_cache/tfds'
+  config.data.max_num_objects = 128
+  config.data.max_num_roadgraph_points = 20_000
+  config.data.frames_per_scenario = 1
+  # Frames a sample may be drawn at (the closed loop plans at 10 .. 89).
+  config.data.frame_range = (10, 89)
+  config.data.read_threads = 2  # grain's reader threads per process
+  config.data.prefetch = 4  # batches
+  # Ego start perturbation with expert correction (off: probability 0).
+  config.data.perturbation = ml_collections.ConfigDict()
+  config.data.perturbation.probability = 0.0
+  config.data.perturbation.max_lateral = 1.0  # m
+  config.data.perturbation.max_longitudinal = 1.0  # m
+  config.data.perturbation.max_yaw = 0.15  # rad
+  config.data.perturbation.max_speed_scale = 0.3
+  config.data.perturbation.max_correction_steps = 5
+
+  # Adam with PyTorch's OneCycleLR: `learning_rate` is the peak (the lr the
+  # paper gives Adam); it warms up from peak / div_factor over pct_start of
+  # the run, then anneals (cosine) to peak / (div_factor * final_div_factor).
+  config.optimizer = ml_collections.ConfigDict()
+  config.optimizer.learning_rate = 2e-4
+  config.optimizer.pct_start = 0.3
+  config.optimizer.div_factor = 25.0
+  config.optimizer.final_div_factor = 1e4
+  config.optimizer.b1 = 0.9
+  config.optimizer.b2 = 0.999
+  config.optimizer.grad_clip_norm = 1.0
+  # EMA of the parameters: validation and the exported planner use it.
+  config.ema_decay = 0.999
+  # loss='distill': a diffusion_planner workdir or checkpoint (the teacher).
+  config.teacher_checkpoint = ''
+
+  # Closed-loop validation inside training: the evaluator's batch rollout
+  # on a fixed shard, driven by the EMA parameters.
+  config.validation = ml_collections.ConfigDict()
+  config.validation.path = 'data_cache/suite/validation/validation.tfrecord*'
+  config.validation.num_scenarios = 64
+  config.validation.chunk_size = 4
+  # The kept best checkpoint minimises (or maximises) this summary entry:
+  # 'CR', 'OR', 'PR', 'mAR', 'failure' (collision or off-road, %).
+  config.validation.best_metric = 'failure'
+  config.validation.best_mode = 'min'  # 'min' | 'max'
+  evaluation = evaluate_config.get_config()
+  config.validation.sim = evaluation.sim
+  config.validation.metrics = evaluation.metrics
+  config.validation.seed = 0
+  # How the planner is sampled in closed loop (planning.PolicyConfig).
+  config.policy = ml_collections.ConfigDict()
+  config.policy.steps = 1 if kind != 'diffusion' else 10
+  config.policy.num_candidates = 1
+
+  config.progress_bar = True
+  return config

@@ -1,0 +1,471 @@
+"""The trainer: one jitted data-parallel step, checkpoints, validation.
+
+    python -m cplanner_jax.train --config configs/demo.py --workdir runs/demo
+
+`train(config, workdir)`:
+  1. builds the TFDS training dataset from `config.data.train_path` if it is
+     not on disk yet (process 0; the others wait), and opens grain's loader
+     on this process's shard;
+  2. restores the latest checkpoint of `workdir` if there is one (params,
+     optimiser, EMA, RNG and the loader's position), so a killed run
+     restarted with the same command goes on exactly where it was;
+  3. runs `num_train_steps` jitted steps over a mesh of every device (the
+     batch split over the 'data' axis, the state replicated): sample frames
+     and tokenize them in the graph, the planner's loss, Adam with the
+     one-cycle schedule and clipping, the EMA;
+  4. every `eval_every` steps, drives the evaluator's jitted closed-loop
+     rollout (`evaluate.make_batch_rollout`) with the EMA parameters on a
+     fixed validation shard, logs OR, CR, PR and mAR, and keeps the best
+     checkpoint by `validation.best_metric`;
+  5. stops with a message naming the step at the first NaN or Inf loss.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+import time
+from typing import Any, Optional
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+import optax
+import orbax.checkpoint as ocp
+from flax import struct
+from jax.experimental import multihost_utils
+
+from cplanner_jax import evaluate as evaluate_lib
+from cplanner_jax import generative
+from cplanner_jax import sharding
+from cplanner_jax import tokenize
+from cplanner_jax.data import datatypes
+from cplanner_jax.data import reader
+from cplanner_jax.models import actions as actions_lib
+from cplanner_jax.models import example_observation, make_planner
+from cplanner_jax.planning import policy as policy_lib
+from cplanner_jax.sim.config import sim_config_from
+from cplanner_jax.train import checkpoints as ckpt
+from cplanner_jax.train import dataset as dataset_lib
+from cplanner_jax.train import loader as loader_lib
+from cplanner_jax.train import losses
+from cplanner_jax.train import samples as samples_lib
+
+BEST_METRICS = ('CR', 'OR', 'PR', 'mAR', 'failure')
+
+
+class TrainingDivergedError(RuntimeError):
+  """The loss became NaN or Inf."""
+
+
+@struct.dataclass
+class TrainState:
+  """Everything a resumed run needs besides the loader position.
+
+  Attributes:
+    step: [] int32, optimiser steps taken.
+    params: the planner's parameters.
+    ema_params: their exponential moving average.
+    opt_state: optax state.
+    rng: the run's base PRNG key (step keys are `fold_in(rng, step)`).
+  """
+
+  step: Any
+  params: Any
+  ema_params: Any
+  opt_state: Any
+  rng: Any
+
+
+def learning_rate_schedule(config: ml_collections.ConfigDict,
+                           num_steps: int) -> optax.Schedule:
+  """PyTorch's OneCycleLR (cosine): peak `optimizer.learning_rate`."""
+  opt = config.optimizer
+  return optax.cosine_onecycle_schedule(
+      transition_steps=max(num_steps, 1), peak_value=opt.learning_rate,
+      pct_start=opt.pct_start, div_factor=opt.div_factor,
+      final_div_factor=opt.final_div_factor)
+
+
+def make_optimizer(config: ml_collections.ConfigDict,
+                   schedule: optax.Schedule) -> optax.GradientTransformation:
+  """Clipping, then Adam on `schedule`."""
+  opt = config.optimizer
+  return optax.chain(optax.clip_by_global_norm(opt.grad_clip_norm),
+                     optax.adam(schedule, b1=opt.b1, b2=opt.b2))
+
+
+def sample_config(config: ml_collections.ConfigDict
+                  ) -> samples_lib.SampleConfig:
+  data = config.data
+  return samples_lib.SampleConfig(
+      frames_per_scenario=int(data.frames_per_scenario),
+      frame_range=tuple(int(f) for f in data.frame_range),
+      tokenizer=tokenize.TokenizerConfig.from_config(config.tokenizer),
+      action_space=actions_lib.ActionSpace.from_config(config.planner.action),
+      perturbation=samples_lib.PerturbationConfig(
+          **config.data.perturbation.to_dict()))
+
+
+def generative_config(config: ml_collections.ConfigDict
+                      ) -> generative.GenerativeConfig:
+  """The generative settings, with iCT's total steps from the run length."""
+  gen = config.generative
+  if gen.loss == 'ict' and gen.ict.total_steps is None:
+    gen = ml_collections.ConfigDict(gen.to_dict())
+    gen.ict.total_steps = int(config.num_train_steps)
+  return generative.from_config(gen)
+
+
+def check_config(config: ml_collections.ConfigDict) -> None:
+  for name in ('num_train_steps', 'batch_size', 'eval_every',
+               'checkpoint_every'):
+    if int(config[name]) < 1:
+      raise ValueError(f'config.{name}={config[name]}: expected >= 1')
+  if config.validation.best_metric not in BEST_METRICS:
+    raise ValueError(f'config.validation.best_metric='
+                     f'{config.validation.best_metric!r}: expected one of '
+                     f'{BEST_METRICS}')
+  if config.validation.best_mode not in ('min', 'max'):
+    raise ValueError("config.validation.best_mode: expected 'min' or 'max'")
+  num_devices = jax.device_count()
+  if config.batch_size % num_devices:
+    raise ValueError(f'config.batch_size={config.batch_size} must be a '
+                     f'multiple of the {num_devices} devices')
+
+
+class Trainer:
+  """The pieces of one run (built once; `train` drives them)."""
+
+  def __init__(self, config: ml_collections.ConfigDict, workdir):
+    check_config(config)
+    self.config = config
+    self.workdir = pathlib.Path(workdir)
+    self.tokenizer = tokenize.TokenizerConfig.from_config(config.tokenizer)
+    self.planner = make_planner(config.planner, self.tokenizer)
+    self.generative = generative_config(config)
+    self.samples = sample_config(config)
+    self.num_steps = int(config.num_train_steps)
+    self.schedule = learning_rate_schedule(config, self.num_steps)
+    self.optimizer = make_optimizer(config, self.schedule)
+    self.mesh = sharding.make_mesh()
+    self.teacher = None
+    if (config.planner.kind == 'consistency'
+        and self.generative.consistency.loss == 'distill'):
+      if not config.teacher_checkpoint:
+        raise ValueError("loss='distill' needs config.teacher_checkpoint "
+                         '(a trained diffusion_planner workdir)')
+      teacher, teacher_params, _ = ckpt.load_planner(
+          config.teacher_checkpoint, 'config.teacher_checkpoint')
+      if teacher.kind != 'diffusion':
+        raise ValueError(f'config.teacher_checkpoint='
+                         f'{config.teacher_checkpoint!r} holds a '
+                         f'{teacher.kind!r} planner; distillation needs a '
+                         'diffusion one')
+      self.teacher = (teacher, sharding.replicate(teacher_params, self.mesh))
+    self.step_fn = self._make_step()
+
+  # -- state --------------------------------------------------------------
+
+  def init_state(self) -> TrainState:
+    rng = jax.random.PRNGKey(int(self.config.seed))
+    observation = example_observation((1,), self.tokenizer)
+
+    @jax.jit
+    def init(rng):
+      k_init, k_run = jax.random.split(rng)
+      params = self.planner.init(k_init, observation)['params']
+      # The EMA starts as a copy: the step donates the state, and two
+      # leaves sharing one buffer cannot both be donated.
+      return TrainState(step=jnp.int32(0), params=params,
+                        ema_params=jax.tree.map(jnp.copy, params),
+                        opt_state=self.optimizer.init(params), rng=k_run)
+
+    # Eager `init` of the paper-size planner takes tens of seconds of op
+    # dispatch; compiled it takes a fraction of that.
+    return init(rng)
+
+  def _make_step(self):
+    planner, gen, sample_cfg = self.planner, self.generative, self.samples
+    optimizer = self.optimizer
+    decay = float(self.config.ema_decay)
+    teacher_planner = None if self.teacher is None else self.teacher[0]
+
+    def step(state: TrainState, batch: dataset_lib.TrainingScenario,
+             teacher_params):
+      key = jax.random.fold_in(state.rng, state.step)
+      k_samples, k_loss = jax.random.split(key)
+      samples = samples_lib.make_samples(batch, k_samples, sample_cfg)
+      teacher = (None if teacher_planner is None else
+                 (teacher_planner, teacher_params))
+
+      def loss_fn(params):
+        return losses.planner_loss(
+            planner, gen, params, samples, k_loss, step=state.step,
+            target_params=state.ema_params, teacher=teacher)
+
+      (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(
+          state.params)
+      updates, opt_state = optimizer.update(grads, state.opt_state,
+                                            state.params)
+      params = optax.apply_updates(state.params, updates)
+      ema = jax.tree.map(lambda e, p: decay * e + (1.0 - decay) * p,
+                         state.ema_params, params)
+      grad_norm = optax.global_norm(grads)
+      finite = jnp.isfinite(loss) & jnp.isfinite(grad_norm)
+      updated = TrainState(step=state.step + 1, params=params,
+                           ema_params=ema, opt_state=opt_state,
+                           rng=state.rng)
+      # A non-finite step leaves the state as it was: the run stops there
+      # with its last good state.
+      new_state = jax.tree.map(lambda n, o: jnp.where(finite, n, o),
+                               updated, state)
+      metrics = {'loss': loss, 'grad_norm': grad_norm, 'finite': finite,
+                 'target_valid': jnp.mean(samples.mask.astype(jnp.float32)),
+                 **{k: jnp.asarray(v, jnp.float32) for k, v in aux.items()}}
+      return new_state, metrics
+
+    replicated = sharding.replicated_sharding(self.mesh)
+    data = sharding.data_sharding(self.mesh)
+    return jax.jit(step, in_shardings=(replicated, data, replicated),
+                   out_shardings=(replicated, replicated),
+                   donate_argnums=(0,))
+
+  def global_batch(self, local: dataset_lib.TrainingScenario):
+    """This process's batch as one global array split over the mesh."""
+    data = sharding.data_sharding(self.mesh)
+    return jax.tree.map(
+        lambda a: jax.make_array_from_process_local_data(data, a), local)
+
+  # -- validation ---------------------------------------------------------
+
+  def load_validation(self):
+    """(scenarios [V], statics [V]) of the fixed validation shard."""
+    cfg = self.config.validation
+    padding = datatypes.PaddingConfig(
+        max_num_objects=self.config.data.max_num_objects,
+        max_num_roadgraph_points=self.config.data.max_num_roadgraph_points)
+    scenarios = []
+    for scenario in reader.read_scenarios(cfg.path, padding=padding,
+                                          skip_bad=True):
+      scenarios.append(scenario)
+      if len(scenarios) == cfg.num_scenarios:
+        break
+    if not scenarios:
+      raise FileNotFoundError(f'config.validation.path={cfg.path!r}: no '
+                              'scenario was read')
+    batch = datatypes.stack_scenarios(scenarios)
+    datatypes.check_scenario(batch)
+    statics = tokenize.build_static_batch(batch, self.tokenizer)
+    return batch, statics
+
+  def make_validation(self):
+    """`fn(ema_params) -> summary` (evaluator's summary dict)."""
+    cfg = self.config.validation
+    sim_config = sim_config_from(cfg.sim.to_dict())
+    policy = policy_lib.make_policy(
+        self.planner, self.generative,
+        policy_lib.PolicyConfig(steps=int(self.config.policy.steps),
+                                num_candidates=int(
+                                    self.config.policy.num_candidates)))
+    thresholds = tuple(cfg.metrics.arrival_thresholds)
+    run = evaluate_lib.make_batch_rollout(
+        sim_config, policy, cfg.metrics.exact_offroad, thresholds,
+        int(cfg.chunk_size), tokenizer=self.tokenizer)
+    scenarios, statics = self.load_validation()
+    size = scenarios.batch_shape[0]
+    rngs = evaluate_lib.scenario_keys(jax.random.PRNGKey(int(cfg.seed)), 0,
+                                      size)
+    device = jax.local_devices()[0]
+    scenarios, statics, rngs = jax.device_put((scenarios, statics, rngs),
+                                              device)
+
+    def validate(ema_params):
+      # Every process runs the whole shard on its first local device (the
+      # same numbers everywhere); process 0 reports them.
+      local = jax.tree.map(lambda a: a.addressable_data(0), ema_params)
+      out = jax.device_get(run(scenarios, rngs, local, statics))
+      rows = evaluate_lib.batch_rows(scenarios, out, size, 'validation',
+                                     sim_config, thresholds)
+      return evaluate_lib.summarize(rows, thresholds)
+
+    return validate
+
+
+# -- the loop -------------------------------------------------------------
+
+
+def _is_main() -> bool:
+  return jax.process_index() == 0
+
+
+class _Log:
+  """metrics.jsonl and TensorBoard on process 0; nothing elsewhere."""
+
+  def __init__(self, workdir: pathlib.Path):
+    self.jsonl = None
+    self.writer = None
+    if not _is_main():
+      return
+    self.jsonl = open(workdir / 'metrics.jsonl', 'a')
+    try:
+      import tensorboardX  # pylint: disable=g-import-not-at-top
+      self.writer = tensorboardX.SummaryWriter(str(workdir / 'tensorboard'))
+    except ImportError:
+      print('train: tensorboardX is not installed; logging to '
+            'metrics.jsonl only')
+
+  def write(self, step: int, kind: str, values: dict):
+    if self.jsonl is None:
+      return
+    row = {'step': step, 'kind': kind, 'time': time.time(), **values}
+    self.jsonl.write(json.dumps(row) + '\n')
+    self.jsonl.flush()
+    if self.writer is not None:
+      for name, value in values.items():
+        if isinstance(value, (int, float)) and value is not None:
+          self.writer.add_scalar(f'{kind}/{name}', value, step)
+      self.writer.flush()
+
+  def close(self):
+    if self.jsonl is not None:
+      self.jsonl.close()
+    if self.writer is not None:
+      self.writer.close()
+
+
+def _validation_values(summary: dict) -> dict:
+  overall = summary['all']
+  return {k: overall[k] for k in ('OR', 'CR', 'PR', 'mAR', 'failure')}
+
+
+def _progress(enabled: bool, total: int, initial: int):
+  if not (enabled and _is_main()):
+    return None
+  import tqdm  # pylint: disable=g-import-not-at-top
+  return tqdm.tqdm(total=total, initial=initial, unit='step', desc='train')
+
+
+def prepare_dataset(config: ml_collections.ConfigDict
+                    ) -> dataset_lib.ScenarioDatasetBuilder:
+  """The training dataset, built by process 0 if absent."""
+  data = config.data
+  kwargs = dict(
+      data_dir=str(data.tfds_dir), sources={'train': str(data.train_path)},
+      tokenizer=tokenize.TokenizerConfig.from_config(config.tokenizer),
+      padding=datatypes.PaddingConfig(
+          max_num_objects=data.max_num_objects,
+          max_num_roadgraph_points=data.max_num_roadgraph_points),
+      record_format=data.record_format)
+  if _is_main():
+    builder = dataset_lib.prepare(**kwargs)
+  if jax.process_count() > 1:
+    multihost_utils.sync_global_devices('cplanner_dataset_prepared')
+  if not _is_main():
+    builder = dataset_lib.ScenarioDatasetBuilder(**kwargs)
+  return builder
+
+
+def train(config: ml_collections.ConfigDict, workdir) -> dict:
+  """Trains (or resumes) `config` in `workdir`; returns the last metrics.
+
+  Raises:
+    TrainingDivergedError: a NaN or Inf loss (the message names the step).
+  """
+  trainer = Trainer(config, workdir)
+  workdir = trainer.workdir
+  if _is_main():
+    ckpt.save_config(workdir, config)
+  builder = prepare_dataset(config)
+  per_process = config.batch_size // jax.process_count()
+  loader = loader_lib.make_loader(
+      builder, 'train', batch_size=per_process, seed=int(config.seed),
+      read_threads=int(config.data.read_threads),
+      prefetch=int(config.data.prefetch))
+
+  checkpoints = ckpt.manager(workdir / ckpt.CHECKPOINTS,
+                             max_to_keep=int(config.keep_checkpoints))
+  best = ckpt.manager(workdir / ckpt.BEST, max_to_keep=1,
+                      best_metric=config.validation.best_metric,
+                      best_mode=config.validation.best_mode,
+                      items=('ema', 'metrics'))
+  state = sharding.replicate(trainer.init_state(), trainer.mesh)
+  latest = checkpoints.latest_step()
+  if latest is not None:
+    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, state)
+    restored = checkpoints.restore(latest, args=ocp.args.Composite(
+        state=ocp.args.StandardRestore(abstract),
+        loader=ocp.args.JsonRestore()))
+    state = restored['state']
+    loader.set_state(restored['loader'])
+    if _is_main():
+      print(f'train: resumed {workdir} at step {latest}')
+  teacher_params = None if trainer.teacher is None else trainer.teacher[1]
+
+  def save(step_number: int):
+    checkpoints.save(step_number, args=ocp.args.Composite(
+        state=ocp.args.StandardSave(state),
+        loader=ocp.args.JsonSave(loader.get_state()),
+        ema=ocp.args.StandardSave(state.ema_params)))
+
+  validate = trainer.make_validation()
+  log = _Log(workdir)
+  samples_per_step = config.batch_size * config.data.frames_per_scenario
+  step_number = int(jax.device_get(state.step))
+  bar = _progress(config.progress_bar, trainer.num_steps, step_number)
+  last: dict = {}
+  window_start, window_steps = time.perf_counter(), 0
+  try:
+    while step_number < trainer.num_steps:
+      batch = trainer.global_batch(next(loader))
+      state, metrics = trainer.step_fn(state, batch, teacher_params)
+      loss = float(jax.device_get(metrics['loss']))
+      if not math.isfinite(loss) or not bool(metrics['finite']):
+        kept = checkpoints.latest_step()
+        raise TrainingDivergedError(
+            f'train: the loss is {loss} at step {step_number + 1} (grad norm '
+            f'{float(metrics["grad_norm"])}); stopping. The parameters are '
+            f'those before that step; the last checkpoint on disk is step '
+            f'{kept} in {workdir / ckpt.CHECKPOINTS}')
+      step_number += 1
+      window_steps += 1
+      if bar is not None:
+        elapsed = time.perf_counter() - window_start
+        bar.set_postfix(loss=f'{loss:.4f}', samples_per_s=(
+            f'{samples_per_step * window_steps / max(elapsed, 1e-9):.0f}'))
+        bar.update(1)
+      if step_number % config.log_every == 0 or step_number == 1:
+        elapsed = time.perf_counter() - window_start
+        last = {k: float(v) for k, v in jax.device_get(metrics).items()}
+        last['learning_rate'] = float(
+            trainer.schedule(step_number - 1))
+        last['samples_per_s'] = samples_per_step * window_steps / max(
+            elapsed, 1e-9)
+        log.write(step_number, 'train', last)
+        window_start, window_steps = time.perf_counter(), 0
+      final = step_number == trainer.num_steps
+      if step_number % config.eval_every == 0 or final:
+        summary = validate(state.ema_params)
+        values = _validation_values(summary)
+        log.write(step_number, 'validation', values)
+        best.save(step_number, metrics=values, args=ocp.args.Composite(
+            ema=ocp.args.StandardSave(state.ema_params),
+            metrics=ocp.args.JsonSave(values)))
+        last.update({f'val_{k}': v for k, v in values.items()})
+        if bar is not None:
+          bar.write(f'step {step_number}: closed loop OR {values["OR"]:.1f} '
+                    f'CR {values["CR"]:.1f} PR {values["PR"]:.1f} mAR '
+                    f'{values["mAR"]:.1f} (%)')
+      if step_number % config.checkpoint_every == 0 or final:
+        save(step_number)
+  finally:
+    if bar is not None:
+      bar.close()
+    log.close()
+    checkpoints.wait_until_finished()
+    best.wait_until_finished()
+  return last
+
