@@ -214,7 +214,7 @@ class Trainer:
       params = optax.apply_updates(state.params, updates)
       ema = jax.tree.map(lambda e, p: decay * e + (1.0 - decay) * p,
                          state.ema_params, params)
-      grad_norm = optax.global_norm(grads)
+      grad_norm = optax.tree.norm(grads)
       finite = jnp.isfinite(loss) & jnp.isfinite(grad_norm)
       updated = TrainState(step=state.step + 1, params=params,
                            ema_params=ema, opt_state=opt_state,

@@ -25,9 +25,10 @@ from cplanner_jax.train.__main__ import initialize_distributed
 initialize_distributed()
 from cplanner_jax.train import trainer
 last = trainer.train(config, workdir)
+from cplanner_jax.train import checkpoints
+# Orbax restores collectively: every process loads, process 0 writes.
+_, params, _ = checkpoints.load_planner(workdir)
 if jax.process_index() == 0:
-  from cplanner_jax.train import checkpoints
-  _, params, _ = checkpoints.load_planner(workdir)
   leaves = jax.tree_util.tree_leaves_with_path(params)
   np.savez(workdir + '/params.npz', **{
       jax.tree_util.keystr(p): np.asarray(v) for p, v in leaves})

@@ -1,0 +1,164 @@
+"""The trainer: learning, NaN stop, exact resume, devices and processes."""
+
+import json
+import os
+import pathlib
+import signal
+import socket
+import subprocess
+import time
+
+import jax
+import numpy as np
+import pytest
+
+from cplanner_jax.models import planner as planner_lib
+from cplanner_jax.train import checkpoints
+from cplanner_jax.train import loader as loader_lib
+from cplanner_jax.train import losses
+from cplanner_jax.train import samples as samples_lib
+from cplanner_jax.train import trainer
+from tests.train import train_testlib
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('kind', planner_lib.KINDS)
+def test_a_few_steps_lower_the_loss(kind, train_config, tmp_path):
+  train_config.planner.kind = kind
+  run = trainer.Trainer(train_config, tmp_path)
+  builder = trainer.prepare_dataset(train_config)
+  batch = run.global_batch(next(loader_lib.make_loader(
+      builder, 'train', batch_size=train_config.batch_size, seed=0)))
+  samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
+      batch, jax.random.PRNGKey(0), run.samples)
+  # The same samples, noise and times before and after: only the
+  # parameters change between the two evaluations.
+  evaluate = jax.jit(lambda params: losses.planner_loss(
+      run.planner, run.generative, params, samples, jax.random.PRNGKey(1),
+      step=0, deterministic=True)[0])
+  state = run.init_state()
+  before = float(evaluate(state.params))
+  for _ in range(15):
+    state, metrics = run.step_fn(state, batch, None)
+  after = float(evaluate(state.params))
+  assert np.isfinite(before) and np.isfinite(after)
+  assert after < 0.8 * before, (kind, before, after)
+
+
+def test_a_nan_loss_stops_the_run_naming_the_step(train_config, tmp_path):
+  # A NaN learning rate turns the parameters NaN at step 1, so the loss of
+  # step 2 is NaN.
+  train_config.optimizer.learning_rate = float('nan')
+  with pytest.raises(trainer.TrainingDivergedError,
+                     match=r'loss is nan at step 2'):
+    trainer.train(train_config, tmp_path)
+  # The checkpoints on disk hold no NaN step.
+  assert not (tmp_path / 'checkpoints' / '2').exists()
+
+
+@pytest.mark.slow
+def test_kill_and_resume_is_bit_identical(train_config, tmp_path,
+                                          subprocess_env):
+  train_config.num_train_steps = 40
+  train_config.eval_every = 40
+  train_config.checkpoint_every = 2
+  whole, whole_result = train_testlib.run(train_config, tmp_path / 'whole',
+                                          subprocess_env)
+  workdir = tmp_path / 'killed'
+  process = subprocess.Popen(train_testlib.run_command(train_config, workdir),
+                             env=subprocess_env, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+  first = workdir / 'checkpoints' / '2' / 'commit_success.txt'
+  deadline = time.monotonic() + 300
+  while not first.exists() and time.monotonic() < deadline:
+    assert process.poll() is None, 'the run ended before its first checkpoint'
+    time.sleep(0.005)
+  process.send_signal(signal.SIGKILL)
+  process.wait()
+  kept = sorted(int(p.name) for p in (workdir / 'checkpoints').iterdir()
+                if p.name.isdigit())
+  assert kept and kept[-1] < 40, kept  # killed mid-run
+  resumed, resumed_result = train_testlib.run(train_config, workdir,
+                                              subprocess_env)
+  assert resumed_result['loss'] == whole_result['loss']
+  assert resumed.keys() == whole.keys()
+  for name in whole:
+    np.testing.assert_array_equal(resumed[name], whole[name], err_msg=name)
+
+
+@pytest.mark.slow
+def test_four_devices_give_the_loss_and_params_of_one(train_config, tmp_path,
+                                                      subprocess_env):
+  results = {}
+  for devices in (1, 4):
+    env = dict(subprocess_env)
+    env['XLA_FLAGS'] = (env.get('XLA_FLAGS', '') +
+                        f' --xla_force_host_platform_device_count={devices}')
+    results[devices] = train_testlib.run(train_config,
+                                         tmp_path / f'devices_{devices}', env)
+  (one, one_result), (four, four_result) = results[1], results[4]
+  assert (one_result['devices'], four_result['devices']) == (1, 4)
+  np.testing.assert_allclose(four_result['loss'], one_result['loss'],
+                             rtol=1e-4)
+  # Float tolerance: another reduction order changes gradients in their
+  # last bits, and Adam's normalised step turns a near-zero gradient's
+  # change into a few % of the learning rate; 2 % of lr per step is allowed.
+  tolerance = 0.02 * train_config.optimizer.learning_rate * (
+      train_config.num_train_steps)
+  for name in one:
+    np.testing.assert_allclose(four[name], one[name], rtol=0,
+                               atol=tolerance, err_msg=name)
+
+
+def _free_port() -> int:
+  with socket.socket() as s:
+    s.bind(('127.0.0.1', 0))
+    return s.getsockname()[1]
+
+
+def _run_two_processes(config, workdir, env):
+  port = _free_port()
+  processes = []
+  for index in range(2):
+    process_env = dict(env)
+    process_env.update(CPLANNER_COORDINATOR=f'127.0.0.1:{port}',
+                       CPLANNER_NUM_PROCESSES='2',
+                       CPLANNER_PROCESS_ID=str(index))
+    processes.append(subprocess.Popen(
+        train_testlib.run_command(config, workdir), env=process_env,
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+  outputs = [p.communicate(timeout=600)[0] for p in processes]
+  for process, output in zip(processes, outputs):
+    assert process.returncode == 0, output[-4000:]
+  return outputs
+
+
+@pytest.mark.slow
+def test_two_processes_train_checkpoint_and_resume(train_config, tmp_path,
+                                                   subprocess_env):
+  workdir = tmp_path / 'two'
+  train_config.num_train_steps = 2
+  train_config.eval_every = 2
+  _run_two_processes(train_config, workdir, subprocess_env)
+  assert (workdir / 'checkpoints' / '2' / 'commit_success.txt').exists()
+  result = json.loads((workdir / 'result.json').read_text())
+  assert result['devices'] == 2 and np.isfinite(result['loss'])
+  train_config.num_train_steps = 4
+  outputs = _run_two_processes(train_config, workdir, subprocess_env)
+  assert 'resumed' in outputs[0] and 'at step 2' in outputs[0]
+  assert (workdir / 'checkpoints' / '4' / 'commit_success.txt').exists()
+  rows = [json.loads(l) for l in
+          (workdir / 'metrics.jsonl').read_text().splitlines()]
+  assert [r['step'] for r in rows if r['kind'] == 'train'] == [1, 2, 3, 4]
+
+
+def test_a_trained_workdir_loads_as_a_planner(train_config, tmp_path):
+  trainer.train(train_config, tmp_path)
+  planner, params, config = checkpoints.load_planner(tmp_path)
+  assert planner.kind == 'consistency'
+  assert config.num_train_steps == train_config.num_train_steps
+  assert jax.tree.structure(params) == jax.tree.structure(
+      checkpoints.as_dict(trainer.Trainer(train_config, tmp_path)
+                          .init_state().params))
+  with pytest.raises(FileNotFoundError, match='policy.checkpoint'):
+    checkpoints.load_planner(tmp_path / 'missing', 'policy.checkpoint')
