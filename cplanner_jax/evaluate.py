@@ -16,10 +16,11 @@ A record that fails to load is reported and skipped.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pathlib
 import time
-from typing import Callable, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import jax
 import jax.numpy as jnp
@@ -27,9 +28,11 @@ import ml_collections
 import numpy as np
 
 from cplanner_jax import cli
+from cplanner_jax import planning
 from cplanner_jax import tokenize
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import reader
+from cplanner_jax.planning import checkpoint
 from cplanner_jax.sim import dynamics as dynamics_lib
 from cplanner_jax.sim import env
 from cplanner_jax.sim import metrics as metrics_lib
@@ -39,13 +42,21 @@ from cplanner_jax.sim.config import SimConfig, sim_config_from
 from cplanner_jax.sim.metrics import episode
 from cplanner_jax.tokenize.config import TokenizerConfig
 
-POLICIES = ('expert', 'constant_velocity')
+POLICIES = ('expert', 'constant_velocity', 'plant', 'mlp_decoder',
+            'diffusion', 'consistency')
+# The planner kind each learned policy name needs in its checkpoint.
+LEARNED_KINDS = {'plant': 'plant', 'mlp_decoder': 'mlp',
+                 'diffusion': 'diffusion', 'consistency': 'consistency'}
 STEP_METRICS = metrics_lib.PROTOCOL_METRICS
 TRAJECTORY_FIELDS = ('x', 'y', 'yaw', 'vel_x', 'vel_y', 'valid')
 
 
 class NoScenariosError(ValueError):
   """The evaluation read no scenario: there is nothing to report."""
+
+
+class CheckpointError(ValueError):
+  """`config.policy.checkpoint` is missing or holds another planner kind."""
 
 
 def scenario_keys(seed_key: jax.Array, first_index: int, count: int
@@ -62,13 +73,61 @@ def scenario_keys(seed_key: jax.Array, first_index: int, count: int
 
 
 def make_policy(name: str, dynamics: dynamics_lib.DynamicsModel) -> Callable:
-  """The ego policy `policy(params, observation, rng) -> Action`."""
+  """The reference ego policies `policy(params, observation, rng) -> Action`
+  (observation: the simulator state)."""
   if name == 'expert':
     return expert.make_expert_policy(dynamics)
   if name == 'constant_velocity':
     return expert.make_constant_velocity_policy(dynamics)
-  raise ValueError(f'config.policy.name={name!r}: expected one of {POLICIES} '
-                   '(learned planners are not wired in yet)')
+  raise ValueError(f'config.policy.name={name!r}: expected one of {POLICIES}')
+
+
+@dataclasses.dataclass
+class LearnedPolicy:
+  """A trained planner as the evaluator's policy.
+
+  Attributes:
+    policy: `policy(params, observation, rng) -> Action` on tokens.
+    params: its EMA weights.
+    tokenizer: the layout it was trained on (observations are built from
+      it).
+  """
+
+  policy: Callable
+  params: Any
+  tokenizer: TokenizerConfig
+
+
+def load_learned_policy(policy_config: ml_collections.ConfigDict
+                        ) -> LearnedPolicy:
+  """`config.policy` of a learned planner: its checkpoint and sampler.
+
+  Raises:
+    FileNotFoundError, ValueError: a missing checkpoint or one of another
+      kind, naming the path and `config.policy.checkpoint`.
+  """
+  name = policy_config.name
+  path = policy_config.checkpoint
+  if not path:
+    raise CheckpointError(f'config.policy.name={name!r} needs '
+                     'config.policy.checkpoint (a training workdir)')
+  planner, params, train_config = checkpoint.load_planner(
+      path, 'config.policy.checkpoint')
+  if planner.kind != LEARNED_KINDS[name]:
+    raise CheckpointError(
+        f'config.policy.checkpoint={path!r} holds a {planner.kind!r} planner'
+        f', but config.policy.name={name!r} needs a '
+        f'{LEARNED_KINDS[name]!r} one')
+  steps = policy_config.steps
+  if steps is None:
+    steps = 10 if name == 'diffusion' else 1
+  sampler = planning.PolicyConfig(
+      steps=int(steps), num_candidates=int(policy_config.num_candidates))
+  generative_config = checkpoint.generative_config(train_config)
+  return LearnedPolicy(
+      policy=planning.make_policy(planner, generative_config, sampler),
+      params=params,
+      tokenizer=TokenizerConfig.from_config(train_config.tokenizer))
 
 
 def make_batch_rollout(sim_config: SimConfig, policy: Callable,
@@ -221,8 +280,13 @@ def evaluate(config: ml_collections.ConfigDict,
   if sim_config.backend == 'waymax':
     waymax_adapter.import_waymax()  # fail before reading any data
   dynamics = dynamics_lib.get_dynamics(sim_config.dynamics)
+  learned = None
   if policy is None:
-    policy = make_policy(config.policy.name, dynamics)
+    if config.policy.name in LEARNED_KINDS:
+      learned = load_learned_policy(config.policy)
+      policy = learned.policy
+    else:
+      policy = make_policy(config.policy.name, dynamics)
   thresholds = tuple(config.metrics.arrival_thresholds)
   batch_size = int(config.batch_size)
   if batch_size < 1:
@@ -248,7 +312,9 @@ def evaluate(config: ml_collections.ConfigDict,
     scenarios = _take(scenarios, config.data.max_scenarios)
 
   run = make_batch_rollout(sim_config, policy, config.metrics.exact_offroad,
-                           thresholds, min(config.chunk_size, batch_size))
+                           thresholds, min(config.chunk_size, batch_size),
+                           tokenizer=None if learned is None else
+                           learned.tokenizer)
   label = config.policy.label or config.policy.name
   seed_key = jax.random.PRNGKey(config.seed)
   rows = []
@@ -262,8 +328,12 @@ def evaluate(config: ml_collections.ConfigDict,
     for batch, real in _batches(scenarios, batch_size):
       datatypes.check_scenario(batch)
       t0 = time.perf_counter()
-      out = jax.device_get(run(batch, scenario_keys(seed_key, len(rows),
-                                                    batch_size)))
+      keys = scenario_keys(seed_key, len(rows), batch_size)
+      if learned is None:
+        out = jax.device_get(run(batch, keys))
+      else:
+        statics = tokenize.build_static_batch(batch, learned.tokenizer)
+        out = jax.device_get(run(batch, keys, learned.params, statics))
       if first_batch_seconds is None:
         first_batch_seconds = time.perf_counter() - t0
         jsonl = open(output_dir / 'per_scenario.jsonl', 'w')
@@ -381,7 +451,7 @@ def main(argv):
   cli.quiet_jax_backend_probe()
   try:
     evaluate(flags.FLAGS.config)
-  except (NoScenariosError, FileNotFoundError) as error:
+  except (NoScenariosError, CheckpointError, FileNotFoundError) as error:
     raise SystemExit(f'evaluate: {error}') from None
 
 

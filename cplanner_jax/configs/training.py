@@ -88,7 +88,7 @@ def get_config(kind: str = 'consistency',
   # on a fixed shard, driven by the EMA parameters.
   config.validation = ml_collections.ConfigDict()
   config.validation.path = 'data_cache/suite/validation/validation.tfrecord*'
-  config.validation.num_scenarios = 64
+  config.validation.num_scenarios = 64  # 0: no closed-loop validation
   config.validation.chunk_size = 4
   # The kept best checkpoint minimises (or maximises) this summary entry:
   # 'CR', 'OR', 'PR', 'mAR', 'failure' (collision or off-road, %).

@@ -7,6 +7,6 @@ Data flows `dataset` (TFDS builder over reader paths) -> `loader` (grain)
 `trainer` (optimiser, EMA, checkpoints, closed-loop validation).
 """
 
-from cplanner_jax.train.checkpoints import load_planner
+from cplanner_jax.planning.checkpoint import load_planner
 from cplanner_jax.train.trainer import TrainingDivergedError
 from cplanner_jax.train.trainer import train

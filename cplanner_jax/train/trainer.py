@@ -39,7 +39,6 @@ from flax import struct
 from jax.experimental import multihost_utils
 
 from cplanner_jax import evaluate as evaluate_lib
-from cplanner_jax import generative
 from cplanner_jax import sharding
 from cplanner_jax import tokenize
 from cplanner_jax.data import datatypes
@@ -48,7 +47,7 @@ from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.models import example_observation, make_planner
 from cplanner_jax.planning import policy as policy_lib
 from cplanner_jax.sim.config import sim_config_from
-from cplanner_jax.train import checkpoints as ckpt
+from cplanner_jax.planning import checkpoint as ckpt
 from cplanner_jax.train import dataset as dataset_lib
 from cplanner_jax.train import loader as loader_lib
 from cplanner_jax.train import losses
@@ -110,16 +109,6 @@ def sample_config(config: ml_collections.ConfigDict
           **config.data.perturbation.to_dict()))
 
 
-def generative_config(config: ml_collections.ConfigDict
-                      ) -> generative.GenerativeConfig:
-  """The generative settings, with iCT's total steps from the run length."""
-  gen = config.generative
-  if gen.loss == 'ict' and gen.ict.total_steps is None:
-    gen = ml_collections.ConfigDict(gen.to_dict())
-    gen.ict.total_steps = int(config.num_train_steps)
-  return generative.from_config(gen)
-
-
 def check_config(config: ml_collections.ConfigDict) -> None:
   for name in ('num_train_steps', 'batch_size', 'eval_every',
                'checkpoint_every'):
@@ -146,7 +135,7 @@ class Trainer:
     self.workdir = pathlib.Path(workdir)
     self.tokenizer = tokenize.TokenizerConfig.from_config(config.tokenizer)
     self.planner = make_planner(config.planner, self.tokenizer)
-    self.generative = generative_config(config)
+    self.generative = ckpt.generative_config(config)
     self.samples = sample_config(config)
     self.num_steps = int(config.num_train_steps)
     self.schedule = learning_rate_schedule(config, self.num_steps)
@@ -411,7 +400,10 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
         loader=ocp.args.JsonSave(loader.get_state()),
         ema=ocp.args.StandardSave(state.ema_params)))
 
-  validate = trainer.make_validation()
+  # validation.num_scenarios = 0 turns closed-loop validation (and the best
+  # checkpoint) off: for throughput runs and the trainer's own tests.
+  validate = (trainer.make_validation() if config.validation.num_scenarios
+              else None)
   log = _Log(workdir)
   samples_per_step = config.batch_size * config.data.frames_per_scenario
   step_number = int(jax.device_get(state.step))
@@ -447,7 +439,8 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
         log.write(step_number, 'train', last)
         window_start, window_steps = time.perf_counter(), 0
       final = step_number == trainer.num_steps
-      if step_number % config.eval_every == 0 or final:
+      if validate is not None and (step_number % config.eval_every == 0
+                                   or final):
         summary = validate(state.ema_params)
         values = _validation_values(summary)
         log.write(step_number, 'validation', values)

@@ -25,7 +25,7 @@ from cplanner_jax.train.__main__ import initialize_distributed
 initialize_distributed()
 from cplanner_jax.train import trainer
 last = trainer.train(config, workdir)
-from cplanner_jax.train import checkpoints
+from cplanner_jax.planning import checkpoint as checkpoints
 # Orbax restores collectively: every process loads, process 0 writes.
 _, params, _ = checkpoints.load_planner(workdir)
 if jax.process_index() == 0:

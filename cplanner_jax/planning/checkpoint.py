@@ -1,5 +1,8 @@
 """Training workdirs on disk, and loading a trained planner from one.
 
+The trainer writes workdirs (`cplanner_jax.train`); the evaluator and the
+trainer's distillation teacher read them back here.
+
     workdir/
       config.json            the training config (rebuilds the planner)
       checkpoints/<step>/    the last `keep_checkpoints`: items 'state'
@@ -24,6 +27,10 @@ from typing import Any
 import ml_collections
 import orbax.checkpoint as ocp
 
+from cplanner_jax import generative
+from cplanner_jax import tokenize
+from cplanner_jax.models import make_planner
+
 CONFIG_FILE = 'config.json'
 CHECKPOINTS = 'checkpoints'
 BEST = 'best'
@@ -44,6 +51,17 @@ def manager(directory: pathlib.Path, *, max_to_keep: int,
       enable_async_checkpointing=False)
   return ocp.CheckpointManager(directory.absolute(), item_names=items,
                                options=options)
+
+
+def generative_config(config: ml_collections.ConfigDict
+                      ) -> generative.GenerativeConfig:
+  """A training config's generative settings, iCT's total steps taken from
+  the run length (only the trainer knows it)."""
+  gen = config.generative
+  if gen.loss == 'ict' and gen.ict.total_steps is None:
+    gen = ml_collections.ConfigDict(gen.to_dict())
+    gen.ict.total_steps = int(config.num_train_steps)
+  return generative.from_config(gen)
 
 
 def save_config(workdir: pathlib.Path, config: ml_collections.ConfigDict):
@@ -76,8 +94,6 @@ def load_planner(path: str | pathlib.Path, field: str = 'checkpoint'):
   Raises:
     FileNotFoundError: naming `path` and `field`.
   """
-  from cplanner_jax import tokenize  # pylint: disable=g-import-not-at-top
-  from cplanner_jax.models import make_planner  # pylint: disable=g-import-not-at-top
   path = pathlib.Path(path)
   try:
     workdir, directory = _checkpoint_root(path)
