@@ -1,9 +1,9 @@
 """The CPU demo: a small ConsistencyPlanner trained on the generated suite.
 
-    python -m cplanner_jax.data.generate --split train --num-scenarios 2000 \
+    python -m cplanner_jax.data.generate --split train --num-scenarios 600 \
         --seed 0 --out data_cache/suite/train --workers 2
     python -m cplanner_jax.data.generate --split validation \
-        --num-scenarios 200 --seed 0 --out data_cache/suite/validation \
+        --num-scenarios 100 --seed 0 --out data_cache/suite/validation \
         --workers 2
     python -m cplanner_jax.train --config configs/demo.py --workdir runs/demo
 
@@ -21,11 +21,14 @@ from cplanner_jax.configs import training
 
 def get_config(kind: str = 'consistency'):
   config = training.get_config(kind or 'consistency', 'small')
+  # The token budget keeps the 64 nearest valid tokens (the generated
+  # suite's p95 is 42 valid tokens a step): a third of the encoder's cost.
+  config.planner.encoder.max_tokens = 64
   config.batch_size = 16
-  config.data.frames_per_scenario = 8
-  config.num_train_steps = 3000
-  config.eval_every = 1000
-  config.checkpoint_every = 500
+  config.data.frames_per_scenario = 4
+  config.num_train_steps = 1000
+  config.eval_every = 500
+  config.checkpoint_every = 250
   config.log_every = 50
   config.optimizer.learning_rate = 1e-3
   config.ema_decay = 0.995
