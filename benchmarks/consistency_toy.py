@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import pathlib
 import sys
@@ -40,6 +39,8 @@ import numpy as np
 import optax
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax import generative  # noqa: E402
 
@@ -301,13 +302,9 @@ def main():
                      time_scale=args.time_scale)
   rows = [row for seed in args.seeds for row in run(config, seed)]
   print(_table(rows))
-  out = pathlib.Path(args.out)
-  out.parent.mkdir(parents=True, exist_ok=True)
-  out.write_text(json.dumps({
+  write_results(args.out, {
       'config': dataclasses.asdict(config), 'modes': MODES.tolist(),
-      'mode_std': MODE_STD, 'jax': jax.__version__, 'rows': rows},
-      indent=2) + '\n')
-  print(f'wrote {out}')
+      'mode_std': MODE_STD, 'jax': jax.__version__, 'rows': rows})
 
 
 if __name__ == '__main__':

@@ -18,7 +18,6 @@ benchmarks/results/cv_failure_rate.json.
 import argparse
 import collections
 import dataclasses
-import json
 import pathlib
 import sys
 
@@ -27,6 +26,8 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax import evaluate  # noqa: E402
 from cplanner_jax.data import datatypes, reader  # noqa: E402
@@ -121,10 +122,7 @@ def main():
   for f in families:
     print(f'| {f} (n={fams.count(f)}) | ' + ' | '.join(
         f"{r['per_family_failure'][f]:.0%}" for r in rows.values()) + ' |')
-  path = pathlib.Path(args.out)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  path.write_text(json.dumps({'num_scenarios': n, 'rows': rows}, indent=2) +
-                  '\n')
+  write_results(args.out, {'num_scenarios': n, 'rows': rows})
 
 
 if __name__ == '__main__':

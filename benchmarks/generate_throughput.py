@@ -11,7 +11,6 @@ Prints a table and writes benchmarks/results/generate_throughput.json.
 """
 
 import argparse
-import json
 import multiprocessing
 import os
 import pathlib
@@ -20,6 +19,8 @@ import time
 
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax.data import writer  # noqa: E402
 from cplanner_jax.scenarios import assemble, families, generate, validate  # noqa: E402
@@ -98,9 +99,7 @@ def main():
   print('|---|---|')
   for k, v in parts.items():
     print(f'| {k} | {v:.1f} |')
-  path = pathlib.Path(args.out)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  path.write_text(json.dumps(result, indent=2) + '\n')
+  write_results(args.out, result)
 
 
 if __name__ == '__main__':

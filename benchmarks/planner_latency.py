@@ -26,7 +26,6 @@ a step does not depend on their values.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import pathlib
 import sys
@@ -38,6 +37,8 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax import generative, tokenize  # noqa: E402
 from cplanner_jax.configs import planner as planner_config  # noqa: E402
@@ -198,14 +199,10 @@ def main():
           f"{r['flops'] / 1e9:.2f} | {r['floor_ms']:.2f} | "
           f"{r['median_ms'] / r['floor_ms']:.2f} | "
           f"{r['median_ms'] / base['median_ms']:.2f} |")
-  out = pathlib.Path(args.out)
-  out.parent.mkdir(parents=True, exist_ok=True)
-  out.write_text(json.dumps({
+  write_results(args.out, {
       'source': source, 'jax': jax.__version__, 'cpu_count': os.cpu_count(),
       'matmul_flops_per_s': rate,
-      'matmul_flops_per_s_189x256x1024': shape_rate, 'rows': rows},
-                            indent=2) + '\n')
-  print(f'wrote {out}')
+      'matmul_flops_per_s_189x256x1024': shape_rate, 'rows': rows})
 
 
 if __name__ == '__main__':

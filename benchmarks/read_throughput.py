@@ -21,10 +21,10 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('MKL_NUM_THREADS', '1')
 
 import argparse  # pylint: disable=g-import-not-at-top,wrong-import-position
-import json
 import pathlib
 import platform
 import tempfile
+import sys
 import time
 
 from cplanner_jax.data import datatypes
@@ -33,6 +33,10 @@ from cplanner_jax.data import testing
 from cplanner_jax.data import writer
 
 _ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(_ROOT))
+
+from benchmarks._results import write_results  # noqa: E402
+
 WOMD_DIR = _ROOT.parent / 'shared' / 'data' / 'womd'
 REAL_FILES = {
     'motion_data_one_example.tfrecord': 'example',
@@ -121,10 +125,7 @@ def main(argv=None) -> dict:
           f"{'' if write is None else f'{write:.1f}':>8}")
   result = dict(benchmark='read_throughput', padding=str(padding),
                 pinning=pinning, generate_seconds=generate_s, rows=rows)
-  out = pathlib.Path(args.out)
-  out.parent.mkdir(parents=True, exist_ok=True)
-  out.write_text(json.dumps(result, indent=2, default=str))
-  print(f'wrote {out}')
+  write_results(args.out, result)
   return result
 
 

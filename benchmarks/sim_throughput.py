@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import pathlib
 import sys
@@ -26,6 +25,8 @@ import time
 import jax
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax.data import datatypes  # noqa: E402
 from cplanner_jax.sim import dynamics as dynamics_lib  # noqa: E402
@@ -144,13 +145,10 @@ def main():
           f'{r["scenario_steps_per_s"]:,} | {r["agent_steps_per_s"]:,} |')
   print(f'metric context (road-edge index + log arc length): '
         f'{context_ms:.1f} ms per scenario (batch 8)')
-  out = pathlib.Path(args.out)
-  out.parent.mkdir(parents=True, exist_ok=True)
-  out.write_text(json.dumps({
+  write_results(args.out, {
       'source': source, 'objects': num_objects, 'steps': steps,
       'cpu_count': os.cpu_count(), 'jax': jax.__version__, 'rows': rows,
-      'context_ms_per_scenario': round(context_ms, 2)}, indent=2))
-  print(f'wrote {out}')
+      'context_ms_per_scenario': round(context_ms, 2)})
 
 
 if __name__ == '__main__':

@@ -11,7 +11,6 @@ table and writes benchmarks/results/suite_statistics.json.
 """
 
 import argparse
-import json
 import pathlib
 import sys
 
@@ -19,6 +18,8 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax.data import reader  # noqa: E402
 from cplanner_jax.data.datatypes import CURRENT_TIME_INDEX, MapType  # noqa: E402
@@ -113,11 +114,9 @@ def main():
                          for k in COLUMNS}
       print(f'| {fam} (n={len(stats)}) | ' + ' | '.join(
           fmt(k, per_family[fam][k]) for k in COLUMNS) + ' |')
-  path = pathlib.Path(args.out)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  path.write_text(json.dumps({'real': rows, 'generated': summary,
-                              'per_family': per_family,
-                              'num_generated': len(gen)}, indent=2) + '\n')
+  write_results(args.out, {
+      'real': rows, 'generated': summary, 'per_family': per_family,
+      'num_generated': len(gen)})
 
 
 if __name__ == '__main__':

@@ -11,7 +11,6 @@ Prints a table of percentiles and writes benchmarks/results/token_counts.json.
 """
 
 import argparse
-import json
 import pathlib
 import sys
 
@@ -20,6 +19,8 @@ import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax import tokenize  # noqa: E402
 from cplanner_jax.data import datatypes, reader  # noqa: E402
@@ -98,9 +99,7 @@ def main():
     cell = lambda k: ' / '.join(f'{r[k][f"p{q}"]:.0f}' for q in PERCENTILES)
     print(f'| {name} | {r["steps"]} | {cell("all")} | {cell("road")} | '
           f'{cell("route")} | {cell("neighbours")} |')
-  path = pathlib.Path(args.out)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  path.write_text(json.dumps(results, indent=2) + '\n')
+  write_results(args.out, results)
 
 
 if __name__ == '__main__':

@@ -20,7 +20,6 @@ are the best of a few repeats after a warm-up, on a shared CPU.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import pathlib
 import sys
@@ -31,6 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+
+from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax import tokenize as tokenize_lib  # noqa: E402
 from cplanner_jax.data import datatypes  # noqa: E402
@@ -178,13 +179,10 @@ def main():
   print(f'static preprocessing (NumPy): {static_ms:.1f} ms per scenario '
         f'({int(static.num_road_segments)} road, '
         f'{int(static.num_route_segments)} route rectangles)')
-  out = pathlib.Path(args.out)
-  out.parent.mkdir(parents=True, exist_ok=True)
-  out.write_text(json.dumps({
+  write_results(args.out, {
       'source': source, 'cpu_count': os.cpu_count(), 'jax': jax.__version__,
       'rows': rows, 'tokenize_over_step': ratios,
-      'static_ms_per_scenario': round(static_ms, 2)}, indent=2))
-  print(f'wrote {out}')
+      'static_ms_per_scenario': round(static_ms, 2)})
 
 
 if __name__ == '__main__':

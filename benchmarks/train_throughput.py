@@ -18,7 +18,6 @@ benchmarks/results/train_throughput.json.
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import sys
 import time
@@ -29,7 +28,9 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from planner_latency import matmul_rate  # noqa: E402
+from benchmarks._results import write_results  # noqa: E402
+
+from benchmarks.planner_latency import matmul_rate  # noqa: E402
 
 from cplanner_jax import config_files, tokenize  # noqa: E402
 from cplanner_jax.models.summary import compiled_flops  # noqa: E402
@@ -105,12 +106,9 @@ def main():
           f'{r["samples_per_step"]} | {r["step_ms"]:.0f} | '
           f'{r["samples_per_s"]:.1f} | {r["flops_per_sample"] / 1e6:.0f} | '
           f'{100 * r["flop_rate_fraction"]:.1f} |')
-  out = pathlib.Path(args.out)
-  out.parent.mkdir(parents=True, exist_ok=True)
-  out.write_text(json.dumps({
+  write_results(args.out, {
       'matmul_flops_per_s': rate, 'devices': jax.device_count(),
-      'device': str(jax.devices()[0]), 'rows': rows}, indent=2))
-  print(f'wrote {out}')
+      'device': str(jax.devices()[0]), 'rows': rows})
 
 
 if __name__ == '__main__':
