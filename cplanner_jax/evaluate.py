@@ -17,6 +17,7 @@ A record that fails to load is reported and skipped.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import pathlib
 import time
@@ -26,9 +27,11 @@ import jax
 import jax.numpy as jnp
 import ml_collections
 import numpy as np
+from jax.sharding import PartitionSpec
 
 from cplanner_jax import cli
 from cplanner_jax import planning
+from cplanner_jax import sharding
 from cplanner_jax import tokenize
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import reader
@@ -134,7 +137,8 @@ def make_batch_rollout(sim_config: SimConfig, policy: Callable,
                        exact_offroad: bool = True,
                        thresholds=episode.ARRIVAL_THRESHOLDS,
                        chunk_size: int = 4,
-                       tokenizer: TokenizerConfig | None = None) -> Callable:
+                       tokenizer: TokenizerConfig | None = None,
+                       mesh: jax.sharding.Mesh | None = None) -> Callable:
   """Jitted `fn(scenarios [B], rngs [B], params=None, statics=None) -> dict`
   of per-scenario results.
 
@@ -151,6 +155,12 @@ def make_batch_rollout(sim_config: SimConfig, policy: Callable,
   observation; without, it observes the simulator state. `params` is the
   policy's first argument (a planner's weights: a new checkpoint reuses the
   compiled program).
+
+  With a `mesh` of several devices, the batch (a multiple of `mesh.size`,
+  laid out by `sharding.shard_batch`) is split over its 'data' axis and
+  each device runs its own scenarios' chunks (`shard_map`); the
+  parameters are replicated. A scenario's result does not depend on the
+  device count.
   """
 
   def one(scenario, rng, params, static):
@@ -183,7 +193,19 @@ def make_batch_rollout(sim_config: SimConfig, policy: Callable,
     return jax.lax.map(lambda args: one(args[0], args[1], params, args[2]),
                        (scenarios, rngs, statics), batch_size=chunk_size)
 
-  return jax.jit(run)
+  if mesh is None or mesh.size == 1:
+    return jax.jit(run)
+  data = PartitionSpec(sharding.DATA_AXIS)
+
+  def sharded(scenarios, rngs, params=None, statics=None):
+    # Each device maps over its own slice; a scan over a sharded batch
+    # axis would otherwise gather it onto every device.
+    return jax.shard_map(run, mesh=mesh,
+                         in_specs=(data, data, PartitionSpec(), data),
+                         out_specs=data, check_vma=False)(
+                             scenarios, rngs, params, statics)
+
+  return jax.jit(sharded)
 
 
 def _batches(scenarios: Iterable[datatypes.Scenario], batch_size: int
@@ -298,6 +320,9 @@ def evaluate(config: ml_collections.ConfigDict,
   if config.save_trajectories:
     (output_dir / 'trajectories').mkdir(exist_ok=True)
 
+  mesh = sharding.make_mesh(jax.local_devices())
+  # Every device gets the same number of scenarios per batch.
+  batch_size = -(-batch_size // mesh.size) * mesh.size
   stats = reader.ReadStats()
   read_path = None
   if scenarios is None:
@@ -310,18 +335,27 @@ def evaluate(config: ml_collections.ConfigDict,
         record_format=config.data.record_format, skip_bad=True, stats=stats)
   if config.data.max_scenarios >= 0:
     scenarios = _take(scenarios, config.data.max_scenarios)
+  fingerprint = run_fingerprint(config)
+  rows = resumable_rows(output_dir, fingerprint) if config.resume else []
+  if rows:
+    print(f'evaluate: resuming {output_dir} after {len(rows)} scenarios '
+          'already written')
+    scenarios = itertools.islice(scenarios, len(rows), None)
 
   run = make_batch_rollout(sim_config, policy, config.metrics.exact_offroad,
-                           thresholds, min(config.chunk_size, batch_size),
+                           thresholds, min(config.chunk_size,
+                                           batch_size // mesh.size),
                            tokenizer=None if learned is None else
-                           learned.tokenizer)
+                           learned.tokenizer, mesh=mesh)
   label = config.policy.label or config.policy.name
   seed_key = jax.random.PRNGKey(config.seed)
-  rows = []
+  params = None if learned is None else sharding.replicate(learned.params,
+                                                           mesh)
   bar = _progress_bar(config.progress_bar)
   started = time.perf_counter()
   first_batch_seconds = None
   num_errors_reported = 0
+  num_resumed = len(rows)
   jsonl = None  # opened with the first result: a run that reads nothing
   # leaves an earlier run's outputs as they were.
   try:
@@ -329,14 +363,14 @@ def evaluate(config: ml_collections.ConfigDict,
       datatypes.check_scenario(batch)
       t0 = time.perf_counter()
       keys = scenario_keys(seed_key, len(rows), batch_size)
-      if learned is None:
-        out = jax.device_get(run(batch, keys))
-      else:
-        statics = tokenize.build_static_batch(batch, learned.tokenizer)
-        out = jax.device_get(run(batch, keys, learned.params, statics))
+      statics = (None if learned is None else
+                 tokenize.build_static_batch(batch, learned.tokenizer))
+      out = jax.device_get(run(*sharding.shard_batch(
+          (batch, keys), mesh), params,
+          None if statics is None else sharding.shard_batch(statics, mesh)))
       if first_batch_seconds is None:
         first_batch_seconds = time.perf_counter() - t0
-        jsonl = open(output_dir / 'per_scenario.jsonl', 'w')
+        jsonl = _open_rows(output_dir, fingerprint, append=bool(rows))
       for i, row in enumerate(batch_rows(batch, out, real, label,
                                          sim_config, thresholds)):
         rows.append(row)
@@ -344,6 +378,8 @@ def evaluate(config: ml_collections.ConfigDict,
         if config.save_trajectories:
           np.savez(output_dir / 'trajectories' / f'{row["scenario_id"]}.npz',
                    **{f: out['trajectory'][f][i] for f in TRAJECTORY_FIELDS})
+      # A killed run keeps every finished batch's rows.
+      jsonl.flush()
       for error in stats.errors[num_errors_reported:]:
         print(f'skipped a scenario that failed to load: {error}')
       num_errors_reported = len(stats.errors)
@@ -372,7 +408,8 @@ def evaluate(config: ml_collections.ConfigDict,
       'num_scenarios': len(rows), 'num_failed': stats.num_skipped,
       'failed': [str(e) for e in stats.errors],
       'seconds': elapsed, 'first_batch_seconds': first_batch_seconds,
-      'batch_size': batch_size,
+      'batch_size': batch_size, 'num_devices': mesh.size,
+      'num_resumed': num_resumed,
       # One compile for the whole run: every batch has the same shape.
       'num_compiles': _cache_size(run),
   })
@@ -382,6 +419,51 @@ def evaluate(config: ml_collections.ConfigDict,
                 (f'{label} ({sim_config.agents}) intent.',
                  summary['intention_mean'])]))
   return summary
+
+
+ROWS_FILE = 'per_scenario.jsonl'
+RUN_FILE = 'run.json'
+
+
+def run_fingerprint(config: ml_collections.ConfigDict) -> dict:
+  """What decides the rows: a run resumes only the rows of the same one."""
+  fields = ('data', 'policy', 'sim', 'metrics', 'seed')
+  return {k: config[k].to_dict() if hasattr(config[k], 'to_dict') else
+          config[k] for k in fields}
+
+
+def resumable_rows(output_dir: pathlib.Path, fingerprint: dict) -> list:
+  """The complete rows a killed run of the same config left in
+  `output_dir` (a torn last line is dropped); [] for another run's."""
+  rows_path, run_path = output_dir / ROWS_FILE, output_dir / RUN_FILE
+  if not (rows_path.exists() and run_path.exists()):
+    return []
+  try:
+    same = json.loads(run_path.read_text()) == json.loads(
+        json.dumps(fingerprint))
+  except json.JSONDecodeError:
+    return []
+  if not same:
+    return []
+  rows = []
+  for line in rows_path.read_text().splitlines():
+    try:
+      rows.append(json.loads(line))
+    except json.JSONDecodeError:
+      break  # the line a kill cut short, and nothing after it
+  return rows
+
+
+def _open_rows(output_dir: pathlib.Path, fingerprint: dict, append: bool):
+  """`per_scenario.jsonl` for writing, with the run's `run.json` beside it;
+  when resuming, rewritten to its complete rows first."""
+  rows_path = output_dir / ROWS_FILE
+  if append:
+    rows = resumable_rows(output_dir, fingerprint)
+    rows_path.write_text(''.join(json.dumps(r) + '\n' for r in rows))
+    return open(rows_path, 'a')
+  (output_dir / RUN_FILE).write_text(json.dumps(fingerprint, indent=2))
+  return open(rows_path, 'w')
 
 
 def batch_rows(batch: datatypes.Scenario, out: dict, real: int, label: str,
@@ -448,9 +530,15 @@ def _progress_bar(enabled: bool):
 def main(argv):
   del argv
   from absl import flags  # pylint: disable=g-import-not-at-top
+  # The table runs the evaluator once per method and seed.
+  from cplanner_jax import reproduce  # pylint: disable=g-import-not-at-top
   cli.quiet_jax_backend_probe()
+  config = flags.FLAGS.config
   try:
-    evaluate(flags.FLAGS.config)
+    if reproduce.is_reproduce_config(config):
+      reproduce.run(config)
+    else:
+      evaluate(config)
   except (NoScenariosError, CheckpointError, FileNotFoundError) as error:
     raise SystemExit(f'evaluate: {error}') from None
 

@@ -1,5 +1,6 @@
 """Shared fixtures. The real WOMD records are read, never copied."""
 
+import os
 import pathlib
 
 import pytest
@@ -27,3 +28,20 @@ def womd_example_path() -> pathlib.Path:
 def womd_scenario_path(request) -> pathlib.Path:
   """Each of the two real Scenario-proto records."""
   return _require(WOMD_DIR / request.param)
+
+
+@pytest.fixture(scope='session', autouse=True)
+def compile_cache(tmp_path_factory):
+  """One persistent compilation cache for the whole run (shared by xdist
+  workers and by the trainer subprocesses): many tests build the same
+  rollout or planner again, and a second build then loads the executable
+  instead of compiling it."""
+  import jax  # pylint: disable=g-import-not-at-top
+  root = tmp_path_factory.getbasetemp()
+  if os.environ.get('PYTEST_XDIST_WORKER'):
+    root = root.parent  # every worker's basetemp sits in one run dir
+  path = root / 'jax_cache'
+  path.mkdir(exist_ok=True)
+  jax.config.update('jax_compilation_cache_dir', str(path))
+  jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.0)
+  return path

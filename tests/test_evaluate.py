@@ -231,50 +231,82 @@ def test_nothing_read_says_so_keeps_earlier_outputs_and_exits_nonzero(
 
 
 _SHARDED_SCRIPT = """
-import sys
-import jax, numpy as np
+import json, sys
+import jax
+import ml_collections
 sys.path.insert(0, {tests!r})
 import evaluate_helpers
-from cplanner_jax import evaluate, sharding
-from cplanner_jax.data import datatypes, testing
-from cplanner_jax.sim.config import PROTOCOL
-import dataclasses
+from cplanner_jax import evaluate
 
 assert jax.device_count() == 4, jax.devices()
-config = dataclasses.replace(PROTOCOL, num_steps=10)
-scenarios = [testing.random_scenario(seed, testing.SMALL_PADDING)
-             for seed in range(3)]
-run = evaluate.make_batch_rollout(config,
-                                  evaluate_helpers.noisy_constant_velocity,
-                                  chunk_size=2)
-seed = jax.random.PRNGKey(0)
-single = jax.device_get(run(datatypes.stack_scenarios(scenarios),
-                            evaluate.scenario_keys(seed, 0, 3)))
-batch, size = sharding.pad_batch(datatypes.stack_scenarios(scenarios), 4)
-keys, _ = sharding.pad_batch(evaluate.scenario_keys(seed, 0, 3), 4)
-mesh = sharding.make_mesh()
-out = run(sharding.shard_batch(batch, mesh), sharding.shard_batch(keys, mesh))
-assert len(out['trajectory']['x'].sharding.device_set) == 4
-out = jax.tree.map(lambda a: np.asarray(a)[:size], jax.device_get(out))
-for ref, got in zip(jax.tree.leaves(single), jax.tree.leaves(out)):
-  np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-5)
-print('SHARDED_EVAL_OK', size)
+config = ml_collections.ConfigDict(json.loads(sys.argv[1]))
+summary = evaluate.evaluate(config,
+                            policy=evaluate_helpers.noisy_constant_velocity)
+print('SHARDED_EVAL_OK', summary['num_devices'], summary['batch_size'])
 """
 
 
+def _rows(out_dir):
+  return (out_dir / 'per_scenario.jsonl').read_text().splitlines()
+
+
 @pytest.mark.slow
-def test_a_scenarios_result_does_not_depend_on_the_device_count():
+def test_sharded_and_unsharded_evaluation_give_identical_rows(records,
+                                                               tmp_path):
   import os  # pylint: disable=g-import-not-at-top
   import subprocess  # pylint: disable=g-import-not-at-top
   import sys  # pylint: disable=g-import-not-at-top
+  path, _ = records
   tests = pathlib.Path(__file__).resolve().parent
+  # 3 scenarios, batch 3: 4 devices pad it to 4, one scenario each.
+  config = _config(tmp_path, path, batch_size=3, chunk_size=2,
+                   output_dir=str(tmp_path / 'four'),
+                   **{'sim.agents': 'idm', 'sim.num_steps': 10,
+                      'policy.label': 'noisy'})
   environ = dict(os.environ)
   environ['XLA_FLAGS'] = (environ.get('XLA_FLAGS', '') +
                           ' --xla_force_host_platform_device_count=4')
   environ['JAX_PLATFORMS'] = 'cpu'
   result = subprocess.run(
-      [sys.executable, '-c', _SHARDED_SCRIPT.format(tests=str(tests))],
+      [sys.executable, '-c', _SHARDED_SCRIPT.format(tests=str(tests)),
+       config.to_json()],
       cwd=tests.parent, env=environ, capture_output=True, text=True,
       timeout=300, check=False)
   assert result.returncode == 0, result.stderr[-4000:]
-  assert 'SHARDED_EVAL_OK 3' in result.stdout
+  assert 'SHARDED_EVAL_OK 4 4' in result.stdout
+  config.output_dir = str(tmp_path / 'one')
+  summary = evaluate.evaluate(config,
+                              policy=evaluate_helpers.noisy_constant_velocity)
+  assert summary['num_devices'] == 1
+  assert _rows(tmp_path / 'four') == _rows(tmp_path / 'one')
+  assert len(_rows(tmp_path / 'one')) == 3
+
+
+def test_a_killed_evaluation_resumes_from_the_rows_written(records,
+                                                           tmp_path):
+  path, _ = records
+  config = _config(tmp_path, path, batch_size=1, chunk_size=1,
+                   **{'sim.agents': 'log', 'sim.num_steps': 10,
+                      'policy.label': 'noisy'})
+  evaluate.evaluate(config, policy=evaluate_helpers.noisy_constant_velocity)
+  out = tmp_path / 'out'
+  whole = _rows(out)
+  assert len(whole) == 3
+  # A kill after the first batch, in the middle of writing the second row.
+  (out / 'per_scenario.jsonl').write_text(whole[0] + '\n' + whole[1][:40])
+  (out / 'summary.json').unlink()
+  summary = evaluate.evaluate(
+      config, policy=evaluate_helpers.noisy_constant_velocity)
+  assert summary['num_resumed'] == 1 and summary['num_scenarios'] == 3
+  assert _rows(out) == whole
+  assert json.loads((out / 'summary.json').read_text())['num_scenarios'] == 3
+  # Another run's rows are not resumed: a new seed starts over.
+  config.seed = 1
+  summary = evaluate.evaluate(
+      config, policy=evaluate_helpers.noisy_constant_velocity)
+  assert summary['num_resumed'] == 0
+  assert len(_rows(out)) == 3 and _rows(out) != whole
+  # Everything written already: the summary is rebuilt from the rows.
+  again = evaluate.evaluate(
+      config, policy=evaluate_helpers.noisy_constant_velocity)
+  assert again['num_resumed'] == 3 and again['all'] == summary['all']

@@ -68,11 +68,16 @@ def get_config() -> ml_collections.ConfigDict:
   config.metrics.exact_offroad = True
   config.metrics.arrival_thresholds = (0.75, 0.8, 0.85, 0.9, 0.95)
 
+  # Rounded up to a multiple of the local devices (the batch is split over
+  # them).
   config.batch_size = 16
   # Scenarios vmapped together inside a batch; chunks run sequentially.
   config.chunk_size = 4
   config.seed = 0
   config.output_dir = '/tmp/cplanner_eval'
   config.save_trajectories = False
+  # A run of the same config finding rows in output_dir (a killed run)
+  # continues after them; another config's rows are replaced.
+  config.resume = True
   config.progress_bar = True
   return config

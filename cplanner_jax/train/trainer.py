@@ -338,6 +338,16 @@ def _progress(enabled: bool, total: int, initial: int):
   return tqdm.tqdm(total=total, initial=initial, unit='step', desc='train')
 
 
+def save_state(checkpoints: ocp.CheckpointManager, step: int,
+               state: TrainState, loader_state: dict) -> None:
+  """One checkpoint of a run: the state, the loader's position and the EMA
+  parameters on their own (what `checkpoint.load_planner` reads)."""
+  checkpoints.save(step, args=ocp.args.Composite(
+      state=ocp.args.StandardSave(state),
+      loader=ocp.args.JsonSave(loader_state),
+      ema=ocp.args.StandardSave(state.ema_params)))
+
+
 def prepare_dataset(config: ml_collections.ConfigDict
                     ) -> dataset_lib.ScenarioDatasetBuilder:
   """The training dataset, built by process 0 if absent."""
@@ -394,12 +404,6 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
       print(f'train: resumed {workdir} at step {latest}')
   teacher_params = None if trainer.teacher is None else trainer.teacher[1]
 
-  def save(step_number: int):
-    checkpoints.save(step_number, args=ocp.args.Composite(
-        state=ocp.args.StandardSave(state),
-        loader=ocp.args.JsonSave(loader.get_state()),
-        ema=ocp.args.StandardSave(state.ema_params)))
-
   # validation.num_scenarios = 0 turns closed-loop validation (and the best
   # checkpoint) off: for throughput runs and the trainer's own tests.
   validate = (trainer.make_validation() if config.validation.num_scenarios
@@ -453,7 +457,7 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
                     f'CR {values["CR"]:.1f} PR {values["PR"]:.1f} mAR '
                     f'{values["mAR"]:.1f} (%)')
       if step_number % config.checkpoint_every == 0 or final:
-        save(step_number)
+        save_state(checkpoints, step_number, state, loader.get_state())
   finally:
     if bar is not None:
       bar.close()

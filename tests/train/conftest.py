@@ -1,22 +1,11 @@
-"""Fixtures of the training tests: one small generated split per session,
-and a persistent compilation cache shared with the trainer subprocesses (a
-restarted run recompiles nothing, so kill-and-resume tests stay short)."""
+"""Fixtures of the training tests: one small generated split per session;
+the trainer subprocesses share the run's persistent compilation cache
+(`tests/conftest.py`), so a restarted run recompiles nothing."""
 
-import os
-
-import jax
 import pytest
 
 from cplanner_jax.scenarios import generate
 from tests.train import train_testlib
-
-
-@pytest.fixture(scope='session')
-def compile_cache(tmp_path_factory):
-  path = tmp_path_factory.mktemp('jax_cache')
-  jax.config.update('jax_compilation_cache_dir', str(path))
-  jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.0)
-  return path
 
 
 @pytest.fixture(scope='session')
@@ -39,8 +28,4 @@ def train_config(train_split, tmp_path_factory):
 
 @pytest.fixture
 def subprocess_env(compile_cache):
-  env = dict(os.environ)
-  env['JAX_COMPILATION_CACHE_DIR'] = str(compile_cache)
-  env['JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS'] = '0'
-  env['JAX_PLATFORMS'] = 'cpu'
-  return env
+  return train_testlib.subprocess_env(compile_cache)

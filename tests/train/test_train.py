@@ -31,18 +31,17 @@ def test_a_few_steps_lower_the_loss(kind, train_config, tmp_path):
   builder = trainer.prepare_dataset(train_config)
   batch = run.global_batch(next(loader_lib.make_loader(
       builder, 'train', batch_size=train_config.batch_size, seed=0)))
-  samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
-      batch, jax.random.PRNGKey(0), run.samples)
-  # The same samples, noise and times before and after: only the
-  # parameters change between the two evaluations.
-  evaluate = jax.jit(lambda params: losses.planner_loss(
-      run.planner, run.generative, params, samples, jax.random.PRNGKey(1),
-      step=0, deterministic=True)[0])
+  # The same samples, noise and times before and after (one compile: the
+  # samples are drawn inside): only the parameters change between the two.
+  evaluate = jax.jit(lambda params, batch: losses.planner_loss(
+      run.planner, run.generative, params,
+      samples_lib.make_samples(batch, jax.random.PRNGKey(0), run.samples),
+      jax.random.PRNGKey(1), step=0, deterministic=True)[0])
   state = run.init_state()
-  before = float(evaluate(state.params))
+  before = float(evaluate(state.params, batch))
   for _ in range(25):
     state, metrics = run.step_fn(state, batch, None)
-  after = float(evaluate(state.params))
+  after = float(evaluate(state.params, batch))
   assert np.isfinite(before) and np.isfinite(after)
   # Fixed samples, noise and times: a drop is the parameters' doing. EDM's
   # weighted loss keeps a large part it cannot lower (8.5 % drop measured
@@ -61,19 +60,40 @@ def test_a_nan_loss_stops_the_run_naming_the_step(train_config, tmp_path):
   assert not (tmp_path / 'checkpoints' / '2').exists()
 
 
+# One uninterrupted single-device run serves as the reference of both the
+# kill-and-resume and the four-device tests. Few steps: Adam's normalised
+# step lets a near-zero gradient's last-bit change (another reduction
+# order) grow by up to lr a step; over 12 steps one bias measured 36 % of
+# lr x steps apart, over 4 steps every parameter stayed within 0.4 %.
+REFERENCE_STEPS = 4
+
+
+def _reference_config(config):
+  config.num_train_steps = REFERENCE_STEPS
+  config.checkpoint_every = 1
+  config.validation.num_scenarios = 0  # one compile less per run
+  return config
+
+
+@pytest.fixture(scope='module')
+def reference_run(train_split, tmp_path_factory, compile_cache):
+  """(params, result) of `_reference_config`, run in a subprocess."""
+  config = _reference_config(train_testlib.tiny_config(
+      train_split, str(tmp_path_factory.getbasetemp() / 'tfds')))
+  env = train_testlib.subprocess_env(compile_cache)
+  return train_testlib.run(config, tmp_path_factory.mktemp('reference'), env)
+
+
 @pytest.mark.slow
 def test_kill_and_resume_is_bit_identical(train_config, tmp_path,
-                                          subprocess_env):
-  train_config.num_train_steps = 40
-  train_config.checkpoint_every = 2
-  train_config.validation.num_scenarios = 0  # one compile less per run
-  whole, whole_result = train_testlib.run(train_config, tmp_path / 'whole',
-                                          subprocess_env)
+                                          subprocess_env, reference_run):
+  train_config = _reference_config(train_config)
+  whole, whole_result = reference_run
   workdir = tmp_path / 'killed'
   process = subprocess.Popen(train_testlib.run_command(train_config, workdir),
                              env=subprocess_env, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)
-  first = workdir / 'checkpoints' / '2' / 'commit_success.txt'
+  first = workdir / 'checkpoints' / '1' / 'commit_success.txt'
   deadline = time.monotonic() + 300
   while not first.exists() and time.monotonic() < deadline:
     assert process.poll() is None, 'the run ended before its first checkpoint'
@@ -82,7 +102,7 @@ def test_kill_and_resume_is_bit_identical(train_config, tmp_path,
   process.wait()
   kept = sorted(int(p.name) for p in (workdir / 'checkpoints').iterdir()
                 if p.name.isdigit())
-  assert kept and kept[-1] < 40, kept  # killed mid-run
+  assert kept and kept[-1] < REFERENCE_STEPS, kept  # killed mid-run
   resumed, resumed_result = train_testlib.run(train_config, workdir,
                                               subprocess_env)
   assert resumed_result['loss'] == whole_result['loss']
@@ -93,16 +113,14 @@ def test_kill_and_resume_is_bit_identical(train_config, tmp_path,
 
 @pytest.mark.slow
 def test_four_devices_give_the_loss_and_params_of_one(train_config, tmp_path,
-                                                      subprocess_env):
-  train_config.validation.num_scenarios = 0
-  results = {}
-  for devices in (1, 4):
-    env = dict(subprocess_env)
-    env['XLA_FLAGS'] = (env.get('XLA_FLAGS', '') +
-                        f' --xla_force_host_platform_device_count={devices}')
-    results[devices] = train_testlib.run(train_config,
-                                         tmp_path / f'devices_{devices}', env)
-  (one, one_result), (four, four_result) = results[1], results[4]
+                                                      subprocess_env,
+                                                      reference_run):
+  train_config = _reference_config(train_config)
+  env = dict(subprocess_env)
+  env['XLA_FLAGS'] = (env.get('XLA_FLAGS', '') +
+                      ' --xla_force_host_platform_device_count=4')
+  one, one_result = reference_run
+  four, four_result = train_testlib.run(train_config, tmp_path / 'four', env)
   assert (one_result['devices'], four_result['devices']) == (1, 4)
   np.testing.assert_allclose(four_result['loss'], one_result['loss'],
                              rtol=1e-4)
@@ -158,21 +176,31 @@ def test_two_processes_train_checkpoint_and_resume(train_config, tmp_path,
   assert [r['step'] for r in rows if r['kind'] == 'train'] == [1, 2, 3, 4]
 
 
-def test_a_trained_workdir_loads_as_a_planner(train_config, tmp_path):
-  trainer.train(train_config, tmp_path)
-  planner, params, config = checkpoints.load_planner(tmp_path)
+@pytest.fixture(scope='module')
+def trained_workdir(train_split, tmp_path_factory):
+  """A workdir of the tiny default config, trained in this process."""
+  config = train_testlib.tiny_config(
+      train_split, str(tmp_path_factory.getbasetemp() / 'tfds'))
+  workdir = tmp_path_factory.mktemp('trained')
+  trainer.train(config, workdir)
+  return workdir
+
+
+def test_a_trained_workdir_loads_as_a_planner(train_config, trained_workdir):
+  planner, params, config = checkpoints.load_planner(trained_workdir)
   assert planner.kind == 'consistency'
   assert config.num_train_steps == train_config.num_train_steps
   assert jax.tree.structure(params) == jax.tree.structure(
-      checkpoints.as_dict(trainer.Trainer(train_config, tmp_path)
+      checkpoints.as_dict(trainer.Trainer(train_config, trained_workdir)
                           .init_state().params))
   with pytest.raises(FileNotFoundError, match='policy.checkpoint'):
-    checkpoints.load_planner(tmp_path / 'missing', 'policy.checkpoint')
+    checkpoints.load_planner(trained_workdir / 'missing',
+                             'policy.checkpoint')
 
 
-def test_the_evaluator_runs_a_trained_workdir(train_config, tmp_path):
-  workdir = tmp_path / 'run'
-  trainer.train(train_config, workdir)
+def test_the_evaluator_runs_a_trained_workdir(train_config, trained_workdir,
+                                              tmp_path):
+  workdir = trained_workdir
   config = evaluate_config.get_config()
   config.data.path = train_config.data.train_path
   config.data.max_scenarios = 2

@@ -1,6 +1,7 @@
 """Shared pieces of the training tests."""
 
 import json
+import os
 import pathlib
 import subprocess
 import sys
@@ -73,3 +74,13 @@ def load_result(workdir):
   params = dict(np.load(workdir / 'params.npz'))
   result = json.loads((workdir / 'result.json').read_text())
   return params, result
+
+
+def subprocess_env(compile_cache) -> dict:
+  """The environment of a trainer subprocess: CPU, sharing the session's
+  persistent compilation cache."""
+  env = dict(os.environ)
+  env['JAX_COMPILATION_CACHE_DIR'] = str(compile_cache)
+  env['JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS'] = '0'
+  env['JAX_PLATFORMS'] = 'cpu'
+  return env

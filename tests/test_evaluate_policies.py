@@ -1,0 +1,125 @@
+"""Every policy name of the evaluator drives full episodes, the learned ones
+from tiny untrained checkpoints written the way the trainer writes them;
+and the reproduction table's JSON has every field."""
+
+import json
+
+import numpy as np
+import pytest
+
+from cplanner_jax import evaluate, reproduce
+from cplanner_jax.configs import evaluate as evaluate_config
+from cplanner_jax.configs import reproduce as reproduce_config
+from cplanner_jax.configs import training
+from cplanner_jax.data import datatypes
+from cplanner_jax.planning import checkpoint
+from cplanner_jax.scenarios import generate
+from cplanner_jax.train import trainer
+
+# policy name -> (policy.steps, policy.num_candidates, action horizon): the
+# samplers' other settings ride along.
+CASES = {
+    'expert': (None, 1, None),
+    'constant_velocity': (None, 1, None),
+    'plant': (None, 1, 2),
+    'mlp_decoder': (None, 1, 1),
+    'diffusion': (3, 1, 1),
+    'consistency': (2, 4, 3),
+}
+
+
+@pytest.fixture(scope='module')
+def records(tmp_path_factory):
+  """Two generated scenarios (a cruise and a cut-in) on disk."""
+  out = tmp_path_factory.mktemp('scenarios')
+  generate.write_split('validation', 2, 0, out, workers=1)
+  return f'{out}/validation.tfrecord*'
+
+
+@pytest.fixture(scope='module')
+def checkpoints(tmp_path_factory):
+  """{policy name: workdir} of tiny untrained planners."""
+  out = {}
+  for name, (_, _, horizon) in CASES.items():
+    if name not in evaluate.LEARNED_KINDS:
+      continue
+    config = training.get_config(evaluate.LEARNED_KINDS[name], 'tiny')
+    config.planner.action.horizon = horizon
+    workdir = tmp_path_factory.mktemp(name)
+    run = trainer.Trainer(config, workdir)
+    checkpoint.save_config(workdir, config)
+    manager = checkpoint.manager(workdir / checkpoint.CHECKPOINTS,
+                                 max_to_keep=1)
+    trainer.save_state(manager, 0, run.init_state(), loader_state={})
+    manager.wait_until_finished()
+    out[name] = str(workdir)
+  return out
+
+
+def _config(tmp_path, records, name, checkpoints):
+  steps, num_candidates, _ = CASES[name]
+  config = evaluate_config.get_config()
+  config.data.path = records
+  config.batch_size = 2
+  config.progress_bar = False
+  config.output_dir = str(tmp_path / name)
+  config.policy.name = name
+  config.policy.checkpoint = checkpoints.get(name, '')
+  config.policy.steps = steps
+  config.policy.num_candidates = num_candidates
+  return config
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', list(CASES))
+def test_every_policy_name_drives_full_episodes(name, records, checkpoints,
+                                                tmp_path):
+  summary = evaluate.evaluate(_config(tmp_path, records, name, checkpoints))
+  assert summary['num_scenarios'] == 2 and summary['policy'] == name
+  rows = [json.loads(line) for line in
+          (tmp_path / name / 'per_scenario.jsonl').read_text().splitlines()]
+  for row in rows:
+    assert row['steps']['frames'] == list(
+        range(datatypes.CURRENT_TIME_INDEX, 91))
+    for metric, values in row['steps'].items():
+      assert len(values) == 81, metric
+      assert all(v is None or np.isfinite(v) for v in values), metric
+  assert all(np.isfinite(summary['all'][k]) for k in ('OR', 'CR', 'PR'))
+
+
+def test_the_reproduction_json_has_every_field(records, checkpoints,
+                                               tmp_path):
+  config = reproduce_config.get_config()
+  config.data.path = records
+  config.data.max_scenarios = 2
+  config.sim.num_steps = 5
+  config.batch_size = 2
+  config.seeds = (0, 1)
+  config.output_dir = str(tmp_path)
+  config.table = ('constant_velocity', 'consistency_1step',
+                  'paper_consistency_1step')
+  methods = config.methods
+  methods.consistency_1step.checkpoint = checkpoints['consistency']
+  methods.consistency_1step.num_candidates = 4
+  methods.paper_consistency_1step.checkpoint = str(tmp_path / 'absent')
+  result = reproduce.run(config)
+
+  written = json.loads((tmp_path / 'reproduce.json').read_text())
+  assert written == json.loads(json.dumps(result))
+  assert list(written['methods']) == ['constant_velocity', 'consistency_1step',
+                                      'paper_consistency_1step']
+  absent = written['methods']['paper_consistency_1step']
+  assert absent['status'] == 'not run' and 'checkpoint' in absent['reason']
+  # Deterministic: one seed; stochastic: every seed.
+  assert written['methods']['constant_velocity']['seeds'] == [0]
+  learned = written['methods']['consistency_1step']
+  assert learned['seeds'] == [0, 1] and learned['num_scenarios'] == 2
+  for group in ('all', 'intention_mean'):
+    for metric in reproduce.METRICS:
+      stats = learned[group][metric]
+      assert set(stats) == {'mean', 'std', 'values'}
+      assert len(stats['values']) == 2
+      assert stats['mean'] == pytest.approx(np.mean(stats['values']))
+  table = (tmp_path / 'reproduce.md').read_text()
+  assert '| paper_consistency_1step | paper | - | not run' in table
+  assert ' ± ' in table
