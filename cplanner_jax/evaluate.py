@@ -138,7 +138,8 @@ def make_batch_rollout(sim_config: SimConfig, policy: Callable,
                        thresholds=episode.ARRIVAL_THRESHOLDS,
                        chunk_size: int = 4,
                        tokenizer: TokenizerConfig | None = None,
-                       mesh: jax.sharding.Mesh | None = None) -> Callable:
+                       mesh: jax.sharding.Mesh | None = None,
+                       save_plans: bool = False) -> Callable:
   """Jitted `fn(scenarios [B], rngs [B], params=None, statics=None) -> dict`
   of per-scenario results.
 
@@ -154,7 +155,9 @@ def make_batch_rollout(sim_config: SimConfig, policy: Callable,
   `statics [B]` (`tokenize.build_static_batch`), the learned planners'
   observation; without, it observes the simulator state. `params` is the
   policy's first argument (a planner's weights: a new checkpoint reuses the
-  compiled program).
+  compiled program). With `save_plans`, the output's 'plans' holds what the
+  policy reported beside each action (`Action.info`, time after batch: a
+  planner's candidate and executed plans, `planning.choose_action`).
 
   With a `mesh` of several devices, the batch (a multiple of `mesh.size`,
   laid out by `sharding.shard_batch`) is split over its 'data' axis and
@@ -180,11 +183,14 @@ def make_batch_rollout(sim_config: SimConfig, policy: Callable,
     sdc_metrics = out.metrics  # {name: [S + 1]}
     summary = episode.summarize_episode(sdc_metrics, thresholds)
     traj = out.final_state.sim_trajectory
-    return {
+    result = {
         'steps': sdc_metrics,
         'episode': summary,
         'trajectory': {f: getattr(traj, f) for f in TRAJECTORY_FIELDS},
     }
+    if save_plans and out.ego_actions.info is not None:
+      result['plans'] = out.ego_actions.info
+    return result
 
   def run(scenarios, rngs, params=None, statics=None):
     if tokenizer is not None and statics is None:
@@ -346,7 +352,8 @@ def evaluate(config: ml_collections.ConfigDict,
                            thresholds, min(config.chunk_size,
                                            batch_size // mesh.size),
                            tokenizer=None if learned is None else
-                           learned.tokenizer, mesh=mesh)
+                           learned.tokenizer, mesh=mesh,
+                           save_plans=bool(config.save_trajectories))
   label = config.policy.label or config.policy.name
   seed_key = jax.random.PRNGKey(config.seed)
   params = None if learned is None else sharding.replicate(learned.params,
@@ -376,8 +383,13 @@ def evaluate(config: ml_collections.ConfigDict,
         rows.append(row)
         jsonl.write(json.dumps(row) + '\n')
         if config.save_trajectories:
+          arrays = {f: out['trajectory'][f][i] for f in TRAJECTORY_FIELDS}
+          # A planner's per-step plans (ego frame of each step), for
+          # `python -m cplanner_jax.visualize`.
+          arrays.update({f'plans_{k}': v[i] for k, v in
+                         out.get('plans', {}).items()})
           np.savez(output_dir / 'trajectories' / f'{row["scenario_id"]}.npz',
-                   **{f: out['trajectory'][f][i] for f in TRAJECTORY_FIELDS})
+                   **arrays)
       # A killed run keeps every finished batch's rows.
       jsonl.flush()
       for error in stats.errors[num_errors_reported:]:

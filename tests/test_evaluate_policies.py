@@ -123,3 +123,31 @@ def test_the_reproduction_json_has_every_field(records, checkpoints,
   table = (tmp_path / 'reproduce.md').read_text()
   assert '| paper_consistency_1step | paper | - | not run' in table
   assert ' ± ' in table
+
+
+@pytest.mark.slow
+# imageio-ffmpeg starts ffmpeg by fork/exec, which JAX warns about.
+@pytest.mark.filterwarnings('ignore:os.fork')
+def test_a_rendered_rollout_reads_back_as_a_video(records, checkpoints,
+                                                  tmp_path):
+  import imageio.v2 as imageio  # pylint: disable=g-import-not-at-top
+  from cplanner_jax.visualize import rollout  # pylint: disable=g-import-not-at-top
+  config = _config(tmp_path, records, 'consistency', checkpoints)
+  config.save_trajectories = True
+  evaluate.evaluate(config)
+  saved = dict(np.load(next((tmp_path / 'consistency' / 'trajectories')
+                            .glob('*.npz'))))
+  # The per-step plans: 80 steps x K 4 candidates x H 3 poses.
+  assert saved['plans_candidates'].shape == (80, 4, 3, 2)
+  assert saved['plans_plan'].shape == (80, 3, 2)
+  result = rollout.render(tmp_path / 'consistency', records,
+                          tmp_path / 'video', keep_png=True)
+  assert result['frames'] == 81
+  video = imageio.mimread(result['video'], memtest=False)
+  assert len(video) == 81
+  assert video[0].ndim == 3 and video[0].shape[2] == 3
+  assert len(list((tmp_path / 'video').glob('*_frames/*.png'))) == 81
+  # The frames differ: the scene moves.
+  assert np.abs(video[0].astype(int) - video[-1].astype(int)).mean() > 1
+  with pytest.raises(FileNotFoundError, match='save_trajectories'):
+    rollout.load_rollout(tmp_path / 'nothing')

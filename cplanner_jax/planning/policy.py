@@ -139,7 +139,12 @@ def choose_action(planner: Planner, observation: Observation,
                   config: PolicyConfig = PolicyConfig()
                   ) -> dynamics_base.Action:
   """The executed action: the first step of the plan, or of the cheapest of
-  K plans (`[..., K, H * 3]` normalised) for observations `[...]`."""
+  K plans (`[..., K, H * 3]` normalised) for observations `[...]`.
+
+  Its `info` holds the plans' ego positions in the current ego frame,
+  `candidates [..., K, H, 2]` and the executed `plan [..., H, 2]`, for
+  rendering (unused outputs cost nothing in a jitted rollout).
+  """
   plans = actions_lib.denormalize(actions_lib.unflatten(normalized),
                                   planner.action_space)
   if plans.shape[-3] > 1:
@@ -148,8 +153,11 @@ def choose_action(planner: Planner, observation: Observation,
   else:
     plan = plans[..., 0, :, :]
   step = plan[..., 0, :]
+  info = {'candidates': candidates_lib.plan_poses(plans)[0],
+          'plan': candidates_lib.plan_poses(plan)[0]}
   return dynamics_base.Action(data=step,
-                              valid=jnp.ones(step.shape[:-1] + (1,), bool))
+                              valid=jnp.ones(step.shape[:-1] + (1,), bool),
+                              info=info)
 
 
 def make_policy(planner: Planner,

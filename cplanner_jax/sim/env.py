@@ -45,7 +45,7 @@ class RolloutOutput:
       stacked on a new time axis after the batch dims (`[..., S + 1, ...]`,
       81 entries for a full episode), or None.
     ego_actions: the policy's actions, data `[..., S, D]`, valid
-      `[..., S, 1]`.
+      `[..., S, 1]`, and their `info` with the same time axis.
   """
 
   final_state: SimulatorState
@@ -207,7 +207,8 @@ def rollout(state: SimulatorState, *, policy: Callable[..., Action],
     current = static.replace(sim_trajectory=sim, timestep=timestep)
     action = policy(params, observe(current), step_rng)
     check_action(policy, action, state.batch_shape, action_dim)
-    action = Action.create(action.data, action.valid)  # valid [..., 1]
+    action = Action.create(action.data, action.valid,  # valid [..., 1]
+                           getattr(action, 'info', None))
     metrics = metrics_fn(current) if metrics_fn is not None else None
     frame = timestep if start_timestep is None else start_timestep + index
     nxt = _step(current, action, config, prepared, frame)

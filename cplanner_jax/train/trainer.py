@@ -22,17 +22,15 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import pathlib
 import time
-from typing import Any, Optional
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import ml_collections
-import numpy as np
 import optax
 import orbax.checkpoint as ocp
 from flax import struct

@@ -36,13 +36,17 @@ class Action:
   Attributes:
     data: `[..., D]` float32, the model's action vector.
     valid: `[..., 1]` bool.
+    info: what a policy reports beside its action (a planner's candidate
+      plans), or None; dynamics ignore it and a rollout stacks it over
+      time with the actions.
   """
 
   data: Any
   valid: Any
+  info: Any = None
 
   @classmethod
-  def create(cls, data, valid=None) -> 'Action':
+  def create(cls, data, valid=None, info=None) -> 'Action':
     data = jnp.asarray(data, jnp.float32)
     if valid is None:
       valid = jnp.ones(data.shape[:-1] + (1,), bool)
@@ -50,7 +54,7 @@ class Action:
     if valid.shape == data.shape[:-1]:
       valid = valid[..., None]
     chex.assert_shape(valid, data.shape[:-1] + (1,))
-    return cls(data=data, valid=valid)
+    return cls(data=data, valid=valid, info=info)
 
 
 class DynamicsModel(abc.ABC):

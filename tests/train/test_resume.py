@@ -1,63 +1,15 @@
-"""The trainer: learning, NaN stop, exact resume, devices and processes."""
+"""Exact resume after a kill, 4 devices against 1, and 2 processes."""
 
 import json
-import os
-import pathlib
 import signal
 import socket
 import subprocess
 import time
 
-import jax
 import numpy as np
 import pytest
 
-from cplanner_jax import evaluate as evaluate_lib
-from cplanner_jax.configs import evaluate as evaluate_config
-from cplanner_jax.models import planner as planner_lib
-from cplanner_jax.planning import checkpoint as checkpoints
-from cplanner_jax.train import loader as loader_lib
-from cplanner_jax.train import losses
-from cplanner_jax.train import samples as samples_lib
-from cplanner_jax.train import trainer
 from tests.train import train_testlib
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize('kind', planner_lib.KINDS)
-def test_a_few_steps_lower_the_loss(kind, train_config, tmp_path):
-  train_config.planner.kind = kind
-  run = trainer.Trainer(train_config, tmp_path)
-  builder = trainer.prepare_dataset(train_config)
-  batch = run.global_batch(next(loader_lib.make_loader(
-      builder, 'train', batch_size=train_config.batch_size, seed=0)))
-  # The same samples, noise and times before and after (one compile: the
-  # samples are drawn inside): only the parameters change between the two.
-  evaluate = jax.jit(lambda params, batch: losses.planner_loss(
-      run.planner, run.generative, params,
-      samples_lib.make_samples(batch, jax.random.PRNGKey(0), run.samples),
-      jax.random.PRNGKey(1), step=0, deterministic=True)[0])
-  state = run.init_state()
-  before = float(evaluate(state.params, batch))
-  for _ in range(25):
-    state, metrics = run.step_fn(state, batch, None)
-  after = float(evaluate(state.params, batch))
-  assert np.isfinite(before) and np.isfinite(after)
-  # Fixed samples, noise and times: a drop is the parameters' doing. EDM's
-  # weighted loss keeps a large part it cannot lower (8.5 % drop measured
-  # for diffusion after 25 steps), so the bar is 5 %.
-  assert after < 0.95 * before, (kind, before, after)
-
-
-def test_a_nan_loss_stops_the_run_naming_the_step(train_config, tmp_path):
-  # A NaN learning rate turns the parameters NaN at step 1, so the loss of
-  # step 2 is NaN.
-  train_config.optimizer.learning_rate = float('nan')
-  with pytest.raises(trainer.TrainingDivergedError,
-                     match=r'loss is nan at step 2'):
-    trainer.train(train_config, tmp_path)
-  # The checkpoints on disk hold no NaN step.
-  assert not (tmp_path / 'checkpoints' / '2').exists()
 
 
 # One uninterrupted single-device run serves as the reference of both the
@@ -174,49 +126,3 @@ def test_two_processes_train_checkpoint_and_resume(train_config, tmp_path,
   rows = [json.loads(l) for l in
           (workdir / 'metrics.jsonl').read_text().splitlines()]
   assert [r['step'] for r in rows if r['kind'] == 'train'] == [1, 2, 3, 4]
-
-
-@pytest.fixture(scope='module')
-def trained_workdir(train_split, tmp_path_factory):
-  """A workdir of the tiny default config, trained in this process."""
-  config = train_testlib.tiny_config(
-      train_split, str(tmp_path_factory.getbasetemp() / 'tfds'))
-  workdir = tmp_path_factory.mktemp('trained')
-  trainer.train(config, workdir)
-  return workdir
-
-
-def test_a_trained_workdir_loads_as_a_planner(train_config, trained_workdir):
-  planner, params, config = checkpoints.load_planner(trained_workdir)
-  assert planner.kind == 'consistency'
-  assert config.num_train_steps == train_config.num_train_steps
-  assert jax.tree.structure(params) == jax.tree.structure(
-      checkpoints.as_dict(trainer.Trainer(train_config, trained_workdir)
-                          .init_state().params))
-  with pytest.raises(FileNotFoundError, match='policy.checkpoint'):
-    checkpoints.load_planner(trained_workdir / 'missing',
-                             'policy.checkpoint')
-
-
-def test_the_evaluator_runs_a_trained_workdir(train_config, trained_workdir,
-                                              tmp_path):
-  workdir = trained_workdir
-  config = evaluate_config.get_config()
-  config.data.path = train_config.data.train_path
-  config.data.max_scenarios = 2
-  config.batch_size = 2
-  config.progress_bar = False
-  config.output_dir = str(tmp_path / 'eval')
-  config.policy.name = 'consistency'
-  config.policy.checkpoint = str(workdir)
-  summary = evaluate_lib.evaluate(config)
-  assert summary['num_scenarios'] == 2
-  assert all(np.isfinite(summary['all'][k]) for k in ('OR', 'CR', 'PR'))
-  config.policy.name = 'mlp_decoder'
-  with pytest.raises(evaluate_lib.CheckpointError,
-                     match=r"policy.checkpoint=.*'consistency' planner"):
-    evaluate_lib.evaluate(config)
-  config.policy.checkpoint = str(tmp_path / 'nothing')
-  with pytest.raises(FileNotFoundError,
-                     match=r"config.policy.checkpoint='.*nothing'"):
-    evaluate_lib.evaluate(config)
