@@ -29,7 +29,6 @@ import argparse
 import os
 import pathlib
 import sys
-import time
 
 import jax
 import jax.numpy as jnp
@@ -42,11 +41,12 @@ from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax import generative, tokenize  # noqa: E402
 from cplanner_jax.configs import planner as planner_config  # noqa: E402
-from cplanner_jax.data import datatypes, reader  # noqa: E402
+from cplanner_jax.data import reader  # noqa: E402
 from cplanner_jax.models import Planner, example_observation, make_planner  # noqa: E402
 from cplanner_jax.models.summary import compiled_flops  # noqa: E402
-from cplanner_jax.planning import (PolicyConfig, choose_action, make_policy,  # noqa: E402
+from cplanner_jax.planning import (PolicyConfig, choose_action,  # noqa: E402
                                    sample_from_encoding)
+from cplanner_jax.planning import latency  # noqa: E402
 from cplanner_jax.sim import env  # noqa: E402
 from cplanner_jax.sim.config import PROTOCOL  # noqa: E402
 
@@ -71,24 +71,13 @@ def _scenario():
   return scenario, 'generated'
 
 
-def _median_ms(fn, args, runs: int) -> float:
-  jax.block_until_ready(fn(*args))  # compile and warm up
-  jax.block_until_ready(fn(*args))
-  times = []
-  for _ in range(runs):
-    start = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    times.append(time.perf_counter() - start)
-  return 1e3 * float(np.median(times))
-
-
 def matmul_rate(m: int = 1024, k: int = 1024, n: int = 1024,
                 runs: int = 20) -> float:
   """float32 FLOP/s of one jitted `[m, k] x [k, n]` matmul here, now."""
   a = jnp.ones((m, k), jnp.float32)
   b = jnp.ones((k, n), jnp.float32)
   fn = jax.jit(lambda x, y: x @ y)
-  return 2 * m * k * n / (_median_ms(fn, (a, b), max(runs, 100)) / 1e3)
+  return 2 * m * k * n / (latency.median_ms(fn, (a, b), max(runs, 100)) / 1e3)
 
 
 def main():
@@ -121,7 +110,7 @@ def main():
           lambda a: jnp.broadcast_to(a, (batch,) + np.shape(a)), static)
       tokenize_fn = jax.jit(lambda s, st: tokenize.tokenize(s, st, tokenizer))
       observation = tokenize_fn(states, statics)
-      tokenize_ms = _median_ms(tokenize_fn, (states, statics), args.runs)
+      tokenize_ms = latency.median_ms(tokenize_fn, (states, statics), args.runs)
       tokenize_flops = compiled_flops(
           lambda s, st: tokenize.tokenize(s, st, tokenizer), states, statics)
       encoded = {}
@@ -135,12 +124,11 @@ def main():
         encode = lambda p, o, planner=planner: planner.apply(
             {'params': p}, o, method=Planner.encode)
         if kind not in encoded:  # the encoder is the same for every sampler
-          encoded[kind] = (_median_ms(jax.jit(encode), (params, observation),
+          encoded[kind] = (latency.median_ms(jax.jit(encode), (params, observation),
                                       args.runs),
                            compiled_flops(encode, params, observation))
         encode_ms, encode_flops = encoded[kind]
         encoding = jax.jit(encode)(params, observation)
-        policy = make_policy(planner, generative_config, policy_config)
         rng = jax.random.key(1)
 
         def sample(p, o, e, r, planner=planner, policy_config=policy_config):
@@ -153,7 +141,7 @@ def main():
           return planner.apply({'params': p}, e, x, t,
                                method=Planner.decode_network)
 
-        sample_ms = _median_ms(jax.jit(sample),
+        sample_ms = latency.median_ms(jax.jit(sample),
                                (params, observation, encoding, rng), args.runs)
         x = jnp.zeros((batch, policy_config.num_candidates,
                        planner.action_space.dim), jnp.float32)
@@ -164,9 +152,9 @@ def main():
                             lambda o, n, planner=planner, c=policy_config:
                             choose_action(planner, o, n, c).data,
                             observation, x))
-        step_fn = jax.jit(lambda p, s, st, r, policy=policy: policy(
-            p, tokenize.tokenize(s, st, tokenizer), r).data)
-        step_ms = _median_ms(step_fn, (params, states, statics, rng),
+        step_fn = latency.make_step_fn(planner, policy_config,
+                                       generative_config, tokenizer)
+        step_ms = latency.median_ms(step_fn, (params, states, statics, rng),
                              args.runs)
         flops = tokenize_flops + encode_flops + sample_flops
         floor_ms = 1e3 * flops / rate

@@ -1,4 +1,4 @@
-"""`make demo` end to end on a tiny suite."""
+"""`make demo` end to end on a tiny suite, with the committed checkpoint."""
 
 import pytest
 
@@ -6,20 +6,32 @@ from cplanner_jax import demo
 
 
 @pytest.mark.slow
-def test_demo_generates_evaluates_and_reuses_the_suite(tmp_path, capsys):
-  summaries = demo.run(4, tmp_path, workers=1, batch_size=4)
-
-  assert set(summaries) == {'expert (log)', 'expert (idm)',
-                            'constant_velocity (idm)'}
+@pytest.mark.filterwarnings('ignore:os.fork')  # imageio-ffmpeg's ffmpeg
+def test_demo_generates_evaluates_times_renders_and_reuses(tmp_path, capsys):
+  runs = tuple(r for r in demo.RUNS
+               if r[0] in ('expert_log', 'constant_velocity', 'consistency'))
+  result = demo.run(4, tmp_path, workers=1, batch_size=4, runs=runs,
+                    latency_runs=2)
+  summaries = result['summaries']
+  assert set(summaries) == {'expert_log (log)', 'constant_velocity (idm)',
+                            'consistency (idm)'}
   for summary in summaries.values():
     assert summary['num_scenarios'] == 4
   # The suite guarantees a clean expert log against log-replay agents.
-  reference = summaries['expert (log)']['all']
+  reference = summaries['expert_log (log)']['all']
   assert reference['OR'] == 0.0 and reference['CR'] == 0.0
   assert reference['PR'] == pytest.approx(100.0)
-  for run in ('expert_log', 'expert_idm', 'constant_velocity_idm'):
+  for run in ('expert_log', 'constant_velocity', 'consistency'):
     assert (tmp_path / 'eval' / run / 'summary.json').exists()
-  assert 'constant_velocity (idm)' in capsys.readouterr().out
+  assert [r['decoder_calls'] for r in result['latency']] == [1, 10]
+  assert all(r['median_ms'] > 0 for r in result['latency'])
+  assert result['video'].endswith(('.mp4', '.gif'))
+  out = capsys.readouterr().out
+  assert 'consistency (idm)' in out and 'DPM-Solver++ 10 steps' in out
 
-  demo.run(4, tmp_path, workers=1, batch_size=4)
-  assert 'reusing 4 generated scenarios' in capsys.readouterr().out
+  again = demo.run(4, tmp_path, workers=1, batch_size=4, runs=runs[:1],
+                   latency_runs=0, video=False)
+  out = capsys.readouterr().out
+  assert 'reusing 4 generated scenarios' in out
+  # The evaluator finds the first run's rows and resumes after them.
+  assert again['summaries']['expert_log (log)']['num_resumed'] == 4
