@@ -1,7 +1,13 @@
 """The paper's closed-loop table: every method, 3 evaluation seeds.
 
     python -m cplanner_jax.evaluate --config configs/reproduce.py \
-        [--config.data.path='data_cache/suite/validation/validation.tfrecord*']
+        [--config.data.path=...]
+
+The default data is a 500-scenario generated validation split:
+
+    python -m cplanner_jax.data.generate --split validation \
+        --num-scenarios 500 --seed 0 --out data_cache/suite/validation_500 \
+        --workers 2
 
 Trains nothing: each learned method reads the training workdir in its
 `checkpoint`. A method whose checkpoint is absent gets a row marked 'not
@@ -45,10 +51,8 @@ def _method(policy: str, checkpoint: str = '', steps=None,
 
 def get_config() -> ml_collections.ConfigDict:
   config = evaluate.get_config()
-  # The generated validation split (`python -m cplanner_jax.data.generate
-  # --split validation --num-scenarios 500 --seed 0 --out
-  # data_cache/suite/validation`); any WOMD path works too.
-  config.data.path = 'data_cache/suite/validation/validation.tfrecord*'
+  # The generated validation split of the docstring; any WOMD path works.
+  config.data.path = 'data_cache/suite/validation_500/validation.tfrecord*'
   config.data.max_scenarios = 500
   config.seeds = (0, 1, 2)
   # Deterministic policies give the same rows at every seed: run once.
@@ -57,7 +61,8 @@ def get_config() -> ml_collections.ConfigDict:
   config.progress_bar = False
   # The rows of the table, in order (names of `methods`).
   config.table = ('expert', 'constant_velocity', 'plant', 'mlp_decoder',
-                  'diffusion_dpm10', 'consistency_1step', 'paper_plant',
+                  'diffusion_dpm10', 'consistency_1step',
+                  'consistency_1step_perturbed', 'paper_plant',
                   'paper_mlp_decoder', 'paper_diffusion_dpm10',
                   'paper_consistency_1step')
   config.methods = ml_collections.ConfigDict()
@@ -72,6 +77,11 @@ def get_config() -> ml_collections.ConfigDict:
                               budget=DEMO_BUDGET)
   m.consistency_1step = _method('consistency', 'checkpoints/demo', steps=1,
                                 budget=DEMO_BUDGET)
+  # Ablation: the demo planner trained on perturbed starts with expert
+  # correction (--config.data.perturbation.probability=0.5).
+  m.consistency_1step_perturbed = _method(
+      'consistency', 'runs/demo_perturb', steps=1,
+      budget=DEMO_BUDGET + ', perturbed starts (p 0.5)')
   m.paper_plant = _method('plant', 'runs/plant', budget=PAPER_BUDGET,
                           size='paper')
   m.paper_mlp_decoder = _method('mlp_decoder', 'runs/mlp_decoder',

@@ -19,17 +19,19 @@ def test_a_few_steps_lower_the_loss(kind, train_config, tmp_path):
   builder = trainer.prepare_dataset(train_config)
   batch = run.global_batch(next(loader_lib.make_loader(
       builder, 'train', batch_size=train_config.batch_size, seed=0)))
-  # The same samples, noise and times before and after (one compile: the
-  # samples are drawn inside): only the parameters change between the two.
-  evaluate = jax.jit(lambda params, batch: losses.planner_loss(
-      run.planner, run.generative, params,
-      samples_lib.make_samples(batch, jax.random.PRNGKey(0), run.samples),
-      jax.random.PRNGKey(1), step=0, deterministic=True)[0])
+  # The samples are the same for every kind (one compile, then the
+  # persistent cache); so are the noise and times: before and after, only
+  # the parameters change.
+  samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
+      batch, jax.random.PRNGKey(0), run.samples)
+  evaluate = jax.jit(lambda params, samples: losses.planner_loss(
+      run.planner, run.generative, params, samples, jax.random.PRNGKey(1),
+      step=0, deterministic=True)[0])
   state = run.init_state()
-  before = float(evaluate(state.params, batch))
+  before = float(evaluate(state.params, samples))
   for _ in range(25):
     state, metrics = run.step_fn(state, batch, None)
-  after = float(evaluate(state.params, batch))
+  after = float(evaluate(state.params, samples))
   assert np.isfinite(before) and np.isfinite(after)
   # Fixed samples, noise and times: a drop is the parameters' doing. EDM's
   # weighted loss keeps a large part it cannot lower (8.5 % drop measured
