@@ -544,7 +544,7 @@ def main(argv):
   from absl import flags  # pylint: disable=g-import-not-at-top
   # The table runs the evaluator once per method and seed.
   from cplanner_jax import reproduce  # pylint: disable=g-import-not-at-top
-  cli.quiet_jax_backend_probe()
+  cli.quiet_logging()
   config = flags.FLAGS.config
   try:
     if reproduce.is_reproduce_config(config):

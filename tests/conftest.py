@@ -45,3 +45,25 @@ def compile_cache(tmp_path_factory):
   jax.config.update('jax_compilation_cache_dir', str(path))
   jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.0)
   return path
+
+
+# The longest test files, started first: `make test` hands whole files to
+# two xdist workers in collection order, and a long file picked up last
+# would leave the other worker idle at the end.
+_LONG_FIRST = ('scenarios/test_quality.py', 'train/test_resume.py',
+               'train/test_learning.py', 'test_evaluate_policies.py',
+               'test_evaluate.py', 'test_demo.py',
+               'generative/test_consistency_toy.py')
+
+
+def pytest_collection_modifyitems(config, items):
+  del config
+
+  def rank(item):
+    path = item.nodeid.split('::')[0]
+    for i, name in enumerate(_LONG_FIRST):
+      if path.endswith(name):
+        return i
+    return len(_LONG_FIRST)
+
+  items.sort(key=rank)  # stable: the order within a rank is kept

@@ -147,7 +147,10 @@ def test_a_rendered_rollout_reads_back_as_a_video(records, checkpoints,
   assert len(video) == 81
   assert video[0].ndim == 3 and video[0].shape[2] == 3
   assert len(list((tmp_path / 'video').glob('*_frames/*.png'))) == 81
-  # The frames differ: the scene moves.
-  assert np.abs(video[0].astype(int) - video[-1].astype(int)).mean() > 1
+  # The scene moves: the first and last frames differ clearly somewhere
+  # (the view is fixed, so only boxes, plans and the caption change; a
+  # demo rollout measured 1.8 % of pixels changed by more than 40).
+  changed = np.abs(video[0].astype(int) - video[-1].astype(int)).max(-1) > 40
+  assert changed.mean() > 0.001
   with pytest.raises(FileNotFoundError, match='save_trajectories'):
     rollout.load_rollout(tmp_path / 'nothing')

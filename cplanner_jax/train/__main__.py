@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 
 from absl import app
-from absl import logging
 from absl import flags
 from ml_collections import config_flags
 
@@ -46,10 +45,7 @@ def initialize_distributed() -> None:
 
 def main(argv):
   del argv
-  cli.quiet_jax_backend_probe()
-  # Orbax and TFDS log every manager option and file at INFO; the progress
-  # bar and metrics.jsonl say what matters.
-  logging.set_verbosity(logging.WARNING)
+  cli.quiet_logging()
   initialize_distributed()
   from cplanner_jax.train import trainer  # pylint: disable=g-import-not-at-top
   try:
