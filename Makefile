@@ -16,8 +16,9 @@ demo: $(STAMP)
 	$(PY) -m cplanner_jax.demo
 
 # Two workers; a test file runs whole on one of them (its module fixtures
-# are built once). `pytest -n0 ...` runs serially.
-XDIST := -n 2 --dist loadfile
+# are built once), handed out in the order tests/conftest.py gives (longest
+# first) rather than by test count. `pytest -n0 ...` runs serially.
+XDIST := -n 2 --dist loadfile --no-loadscope-reorder
 
 test: $(STAMP)
 	$(PY) -m pytest $(XDIST)

@@ -5,6 +5,11 @@ import pathlib
 
 import pytest
 
+from tests import xla_flags
+
+# Before any test module imports jax (see tests/xla_flags.py).
+xla_flags.compile_fast()
+
 WOMD_DIR = pathlib.Path(__file__).resolve().parents[1].parent / 'shared' / 'data' / 'womd'
 WOMD_EXAMPLE = WOMD_DIR / 'motion_data_one_example.tfrecord'
 WOMD_SCENARIOS = (WOMD_DIR / 'motion_data_one_scenario.tfrecord',

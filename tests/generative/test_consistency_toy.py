@@ -1,39 +1,43 @@
 """One-step samples of a 2-D bimodal toy: which losses cover both modes?
 
 The toy (data, MLP, jitted training loop, scoring) is
-`benchmarks/consistency_toy.py`, imported here by path so that the test and
-the benchmark's table run the same code. One seed, fixed keys: the run is
+`benchmarks/consistency_toy.py`, run here from its path (in a subprocess)
+so that the test and the benchmark's table run the same code. One seed, fixed keys: the run is
 deterministic. Thresholds come from seeds 0-4 at these budgets (see the
 module constants) with margin.
 """
 
-import importlib.util
+import json
 import pathlib
+import subprocess
 import sys
 
 import pytest
 
+from tests import xla_flags
+
 _PATH = (pathlib.Path(__file__).resolve().parents[2] / 'benchmarks' /
          'consistency_toy.py')
-
-
-def _load_toy():
-  spec = importlib.util.spec_from_file_location('consistency_toy', _PATH)
-  module = importlib.util.module_from_spec(spec)
-  # Registered first: dataclasses look their module up in sys.modules.
-  sys.modules[spec.name] = module
-  spec.loader.exec_module(module)
-  return module
-
-
-toy = _load_toy()
-CONFIG = toy.ToyConfig()  # 1500 steps, teacher 1000
-SEED = 0
+SEED = 0  # with the toy's default ToyConfig: 1500 steps, teacher 1000
 
 
 @pytest.fixture(scope='module')
 def rows():
-  return {row['loss']: row for row in toy.run(CONFIG, SEED)}
+  """The toy's rows, run in a subprocess with XLA's optimisations on
+  (tests/xla_flags.py): its 1,500-step loops run far more than compile."""
+  # Registered before it runs: dataclasses look their module up.
+  code = (f'import importlib.util, json, sys\n'
+          f'spec = importlib.util.spec_from_file_location("consistency_toy", '
+          f'{str(_PATH)!r})\n'
+          f'toy = importlib.util.module_from_spec(spec)\n'
+          f'sys.modules[spec.name] = toy\n'
+          f'spec.loader.exec_module(toy)\n'
+          f'rows = toy.run(toy.ToyConfig(), {SEED})\n'
+          f'print(json.dumps(rows, default=float))\n')
+  out = subprocess.run([sys.executable, '-c', code], check=True,
+                       capture_output=True, text=True,
+                       env=xla_flags.optimised_env())
+  return {row['loss']: row for row in json.loads(out.stdout.splitlines()[-1])}
 
 
 def _show(row):

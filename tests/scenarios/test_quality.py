@@ -2,12 +2,17 @@
 simulator's own metrics on the records read back from disk."""
 
 import collections
+from concurrent import futures
+import multiprocessing
 
 import numpy as np
 import pytest
 
-from cplanner_jax.data import datatypes
+from cplanner_jax.data import datatypes, reader
 from cplanner_jax.scenarios import families, validate
+
+from tests import xla_flags
+from tests.scenarios import quality_workers
 
 from .conftest import SUITE_SIZE
 
@@ -15,8 +20,17 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope='module')
-def verdicts(generated_scenarios):
-  return [validate.score(s) for s in generated_scenarios]
+def verdicts(generated_suite, generated_scenarios):
+  """Each scenario's verdict, scored from disk a shard per worker process,
+  with XLA's optimisations on (tests/xla_flags.py): the scoring runs a
+  thousand times."""
+  paths = reader.expand_spec(generated_suite[1])
+  with xla_flags.optimised(), futures.ProcessPoolExecutor(
+      2, mp_context=multiprocessing.get_context('spawn')) as pool:
+    out = [v for shard in pool.map(quality_workers.score_shard, paths)
+           for v in shard]
+  assert len(out) == len(generated_scenarios)
+  return out
 
 
 def test_suite_size_and_manifest(generated_suite, generated_scenarios):

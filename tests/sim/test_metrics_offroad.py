@@ -158,7 +158,9 @@ def test_grid_equals_brute_force_on_random_maps():
   h, origin = float(index.cell_size), np.asarray(index.origin)
   cell = np.clip(np.floor((np.asarray(q[:, :2]) - origin) / h), 0, 127)
   to_centre = np.linalg.norm(q[:, :2] - (origin + (cell + 0.5) * h), axis=-1)
-  assert err.min() >= 0
+  # (Never below the brute force's, up to float32 rounding: the two searches
+  # are separate programs, and one compiled without fusion measured 1.5e-5.)
+  assert err.min() >= -1e-4
   assert np.all(err <= 2 * to_centre + 0.05)
   assert err[to_centre < h].max() <= np.sqrt(2) * h
   # And the off-road sign agrees almost everywhere.
