@@ -45,13 +45,17 @@ _T_GAP = {'go': 1.2, 'yield': 6.0, 'ahead': 1.0, 'behind': 5.0}
 
 @dataclasses.dataclass
 class Scene:
-  family: str
-  mode: str
+  """A family builder's scene: the map, every agent (the SDC at `sdc`), and
+  the key actors in `interest`. `build` fills in the family, the mode and
+  the view radius."""
+
   road_map: maps.RoadMap
   agents: list
-  sdc: int
   interest: list
-  view_radius: float
+  sdc: int = 0
+  family: str = ''
+  mode: str = ''
+  view_radius: float = 0.0
 
 
 def _seq(segs):
@@ -166,7 +170,7 @@ def cruise(rng, mode):
   _register(occ, route, s0, sdc, back=12.0, front=30.0 + speed * 3)
   _corridor_background(rng, road_map, agents, occ, speed,
                        density=float(rng.uniform(4.0, 9.0)))
-  return road_map, agents, 0, [], speed
+  return Scene(road_map, agents, [])
 
 
 def _multi_lane_start(rng):
@@ -217,7 +221,7 @@ def lead_brake(rng, mode):
                        'length': max(22.0, 2.2 * v0)}
   _corridor_background(rng, road_map, agents, occ, speed,
                        density=float(rng.uniform(4.0, 8.0)))
-  return road_map, agents, 0, [1], speed
+  return Scene(road_map, agents, [1])
 
 
 def cut_in(rng, mode):
@@ -244,7 +248,7 @@ def cut_in(rng, mode):
                           'length': cut_length}
   _corridor_background(rng, road_map, agents, occ, speed,
                        density=float(rng.uniform(4.0, 8.0)))
-  return road_map, agents, 0, [1], speed
+  return Scene(road_map, agents, [1])
 
 
 def pass_stopped(rng, mode):
@@ -269,7 +273,7 @@ def pass_stopped(rng, mode):
     # Passing needs the lane beside the stopped car: keep it free ahead.
   _corridor_background(rng, road_map, agents, occ, speed,
                        density=float(rng.uniform(4.0, 8.0)))
-  return road_map, agents, 0, [1], speed
+  return Scene(road_map, agents, [1])
 
 
 def merge(rng, mode):
@@ -302,7 +306,7 @@ def merge(rng, mode):
   if conflict:
     _place_timed_key(rng, road_map, agents, conflict[0], main_route, speed,
                      interest, v_factor=(0.75, 0.95))
-  return road_map, agents, 0, interest, speed
+  return Scene(road_map, agents, interest)
 
 
 def u_turn(rng, mode):
@@ -328,8 +332,8 @@ def u_turn(rng, mode):
   _corridor_background(rng, road_map, agents, occ, speed,
                        density=float(rng.uniform(2.0, 4.0)))
   maps.finalize(road_map)
-  _clear_conflict_stream(road_map, agents, [info['lane']],
-                         NUM_STEPS - CURRENT_STEP)
+  neutral = _clear_conflict_stream(road_map, agents, [info['lane']],
+                                   NUM_STEPS - CURRENT_STEP)
   inner_b = _corridor_route(road_map, corridor.bwd[0])
   inner_lanes = set(_seq(corridor.bwd[0]))
   conflict = [c for c in road_map.conflicts if c.lane_a == info['lane'] and
@@ -339,8 +343,9 @@ def u_turn(rng, mode):
     # The U-turn crawls through the zone (~3 m/s): the borderline gap is
     # later than at a junction.
     _place_timed_key(rng, road_map, agents, conflict[0], inner_b, speed,
-                     interest, v_factor=(0.7, 0.9), delta=(3.0, 5.0))
-  return road_map, agents, 0, interest, speed
+                     interest, v_factor=(0.7, 0.9), delta=(3.0, 5.0),
+                     neutral=neutral)
+  return Scene(road_map, agents, interest)
 
 
 # ----------------------------------------------------------------------------
@@ -491,14 +496,14 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn):
   _intersection_background(rng, road_map, agents, occ, speed,
                            density=float(rng.uniform(3.0, 8.0)),
                            quiet_walks=quiet)
-  _clear_conflict_stream(road_map, agents, [conn], 60)
+  neutral = _clear_conflict_stream(road_map, agents, [conn], 60)
   if info['signalled']:
-    _time_key_pedestrians(rng, road_map, agents, conn, key_walk,
-                          interest[:])
+    neutral = _time_key_pedestrians(rng, road_map, agents, conn, key_walk,
+                                    interest[:], neutral)
   if key_arm is not None:
     _add_timed_key(rng, road_map, agents, conn, src, key_arm, key_turn,
-                   speed, interest)
-  return road_map, agents, 0, interest, speed
+                   speed, interest, neutral)
+  return Scene(road_map, agents, interest)
 
 
 def _clear_conflict_stream(road_map, agents, sdc_lanes, horizon_steps):
@@ -512,17 +517,17 @@ def _clear_conflict_stream(road_map, agents, sdc_lanes, horizon_steps):
   Arrivals come from mode-neutral rollouts (SDC switch off), so the history
   stays shared between modes; a second pass catches followers that move up
   into the window once their leaders are gone.
+
+  Returns the mode-neutral rollout of the agents as left (for the next
+  timing step to reuse), or None when none was run of them.
   """
   zones = [c for c in road_map.conflicts if c.lane_a in sdc_lanes and
            c.kind in (lane_graph.CROSS, lane_graph.MERGE)]
   if not zones:
-    return
+    return None
   t0, t1 = CURRENT_STEP - 10, CURRENT_STEP + horizon_steps
-  sdc = agents[0]
   for _ in range(2):
-    switch, sdc.switch = sdc.switch, None
-    first = traffic.simulate(agents, road_map, NUM_STEPS)
-    sdc.switch = switch
+    first = _neutral_rollout(road_map, agents)
     drop = set()
     for i, a in enumerate(agents):
       if (a.role != 'background' or a.route is None or
@@ -540,32 +545,45 @@ def _clear_conflict_stream(road_map, agents, sdc_lanes, horizon_steps):
           drop.add(i)
           break
     if not drop:
-      return
+      return first
     agents[:] = [a for i, a in enumerate(agents) if i not in drop]
+  return None
 
 
-def _time_key_pedestrians(rng, road_map, agents, conn, walk, peds):
+def _neutral_rollout(road_map, agents) -> traffic.Rollout:
+  """The rollout with the SDC's decision switch off: what both modes share,
+  so placements timed on it keep the history mode-independent."""
+  sdc = agents[0]
+  switch, sdc.switch = sdc.switch, None
+  try:
+    return traffic.simulate(agents, road_map, NUM_STEPS)
+  finally:
+    sdc.switch = switch
+
+
+def _time_key_pedestrians(rng, road_map, agents, conn, walk, peds,
+                          neutral=None):
   """Lengthens the key pedestrians' sidewalk run-up so that they reach the
   SDC's lane on `walk` 1.5-3.5 s (the first) and ~2 s later (the second)
   after the SDC would reach it: a borderline gap, in which the `go` SDC
   turns first and the `yield` SDC lets them cross, then turns.
 
-  The SDC's arrival comes from a mode-neutral rollout (see
-  `_place_timed_key`), so the history stays shared between modes.
+  The SDC's arrival comes from a mode-neutral rollout (`neutral`, when it
+  is of these agents), so the history stays shared between modes. Returns
+  the neutral rollout if it still holds (nothing moved), else None.
   """
   zone = [c for c in road_map.conflicts if c.lane_a == conn and
           c.lane_b == walk]
   deltas = np.cumsum(rng.uniform(1.5, 3.5, len(peds)))
   if not zone:
-    return
+    return neutral
   sdc = agents[0]
-  switch, sdc.switch = sdc.switch, None
-  first = traffic.simulate(agents, road_map, NUM_STEPS)
-  sdc.switch = switch
+  first = (neutral if neutral is not None else
+           _neutral_rollout(road_map, agents))
   zone_sdc = sdc.route.lane_ranges()[conn][0] + zone[0].a_in
   reached = np.nonzero(first.s[:, 0] + sdc.length / 2 >= zone_sdc - 1.0)[0]
   if not len(reached):
-    return
+    return first
   for i, delta in zip(peds, deltas):
     ped = agents[i]
     # Walkers hold about their desired speed (they start at up to it).
@@ -573,10 +591,11 @@ def _time_key_pedestrians(rng, road_map, agents, conn, walk, peds):
               zone[0].b_in - ped.length / 2)
     ped.route = agents_lib.walk_route(road_map, walk,
                                       before=float(max(before, 0.5)))
+  return None
 
 
 def _add_timed_key(rng, road_map, agents, conn, src, key_arm, key_turn, speed,
-                   interest):
+                   interest, neutral=None):
   """Junction families: the key car is the `key_turn` mover from `key_arm`
   whose path conflicts with the SDC's connector `conn`."""
   info = road_map.info
@@ -591,11 +610,12 @@ def _add_timed_key(rng, road_map, agents, conn, src, key_arm, key_turn, speed,
   ksrc = [s for (k, t, s), c in info['connectors'].items() if c == kc][0]
   kroute = traffic.route_from_lanes(lanes, [ksrc, kc, lanes[kc].successors[0]])
   _place_timed_key(rng, road_map, agents, conflict[0], kroute, speed,
-                   interest)
+                   interest, neutral=neutral)
 
 
 def _place_timed_key(rng, road_map, agents, conflict, key_route, speed,
-                     interest, v_factor=(0.8, 1.0), delta=(1.5, 3.5)):
+                     interest, v_factor=(0.8, 1.0), delta=(1.5, 3.5),
+                     neutral=None):
   """Adds a key car on `key_route` that reaches `conflict` (SDC lane a, key
   lane b) `delta` s (default 1.5-3.5) after the SDC would: a borderline gap
   (yield or go).
@@ -603,12 +623,12 @@ def _place_timed_key(rng, road_map, agents, conflict, key_route, speed,
   The SDC's arrival is measured by a first rollout with a mode-neutral SDC
   (no decision switch), so the key's placement, like the rest of the
   history, does not depend on the mode. Background cars around the key's
-  start on its lane are removed.
+  start on its lane are removed. `neutral`: that rollout, if already run
+  of these agents.
   """
   sdc = agents[0]
-  switch, sdc.switch = sdc.switch, None
-  first = traffic.simulate(agents, road_map, NUM_STEPS)
-  sdc.switch = switch
+  first = (neutral if neutral is not None else
+           _neutral_rollout(road_map, agents))
   sdc_off = sdc.route.lane_ranges()[conflict.lane_a][0]
   key_off = key_route.lane_ranges()[conflict.lane_b][0]
   zone_sdc = sdc_off + conflict.a_in
@@ -663,9 +683,8 @@ def build(family: str, rng: np.random.Generator, mode: str) -> Scene:
   if mode not in MODES[family]:
     raise ValueError(f'unknown mode {mode!r} for family {family!r}; expected '
                      f'one of {MODES[family]}')
-  road_map, agents, sdc, interest, _ = BUILDERS[family](rng, mode)
-  if not road_map.conflicts:
-    maps.finalize(road_map)
-  return Scene(family=family, mode=mode, road_map=road_map, agents=agents,
-               sdc=sdc, interest=interest,
-               view_radius=float(rng.uniform(75.0, 110.0)))
+  scene = BUILDERS[family](rng, mode)
+  if not scene.road_map.conflicts:
+    maps.finalize(scene.road_map)
+  return dataclasses.replace(scene, family=family, mode=mode,
+                             view_radius=float(rng.uniform(75.0, 110.0)))

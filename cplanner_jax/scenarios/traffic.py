@@ -16,6 +16,10 @@ their speed profiles come from the joint 10 Hz rollout:
     curvature exactly: the speed integrates trapezoidally, i.e.
     ds = (v + v') dt / 2 = v dt + a dt^2 / 2.
 Acceleration is clipped to [-6, 3] m/s^2, the kinematic envelope of the logs.
+
+Each behaviour (car following, crossing yields, merge order, lights, stop
+signs, brakes and limits) is its own function in `behaviours.py`; this module
+holds the routes, the agents, the per-rollout plan and the loop.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ import dataclasses
 
 import numpy as np
 
-from cplanner_jax.scenarios import lane_graph, polyline
+from cplanner_jax.scenarios import behaviours, polyline
 
 DT = 0.1
 MAX_ACCEL = 3.0
@@ -209,57 +213,36 @@ class Rollout:
   v: np.ndarray  # [S, N]
 
 
-def _prepare(agents, road_map):
-  moving = [i for i, a in enumerate(agents) if a.route is not None]
-  lanes = road_map.lanes
-  lane_index = {lid: k for k, lid in enumerate(sorted(lanes))}
-  num_lanes = len(lane_index)
-  # Dense lookup lane id -> column (off-lane -1 and unknown -> num_lanes).
-  lookup = np.full(max(lanes) + 2, num_lanes, np.int64)
-  for lid, k in lane_index.items():
-    lookup[lid] = k
+def _lane_columns(agents, moving, lanes, num_lanes, lane_index):
+  """Per moving agent and lane column: offset, covered range, and whether a
+  lane change enters it, `[N, K+1]` each."""
   n = len(moving)
   off = np.full((n, num_lanes + 1), np.nan)
   # Lanes entered by a lane change only count once the change has begun.
   changed_into = np.zeros((n, num_lanes + 1), bool)
   lo = np.full((n, num_lanes + 1), np.nan)
   hi = np.full((n, num_lanes + 1), np.nan)
-  ranges = []
-  pmax = max(len(agents[i].route.s) for i in moving)
-  gs = np.full((n, pmax), np.inf)
-  l1 = np.full((n, pmax), num_lanes, np.int64)
-  l1s = np.zeros((n, pmax))
-  l2 = np.full((n, pmax), num_lanes, np.int64)
-  l2s = np.zeros((n, pmax))
-  vlim = np.zeros((n, pmax))
   for r, i in enumerate(moving):
     route = agents[i].route
-    p = len(route.s)
-    rng = route.lane_ranges()
-    ranges.append(rng)
-    for lid, (o, a, b) in rng.items():
+    for lid, (o, a, b) in route.lane_ranges().items():
       k = lane_index[lid]
       off[r, k], lo[r, k], hi[r, k] = o, a, b
       first1 = np.nonzero(route.lane1 == lid)[0]
       first2 = np.nonzero(route.lane2 == lid)[0]
       changed_into[r, k] = len(first2) > 0 and (
           not len(first1) or first2[0] < first1[0])
-    gs[r, :p] = route.s
-    l1[r, :p] = lookup[route.lane1]
-    l1s[r, :p] = route.lane1_s
-    l2[r, :p] = lookup[route.lane2]
-    l2s[r, :p] = route.lane2_s
-    if getattr(route, '_vlim', None) is None:
-      route._vlim = speed_limit_profile(route, lanes, 12.0)
-    vlim[r, :p] = route._vlim
-    vlim[r, p:] = vlim[r, p - 1]
-  # Conflict entries between agent pairs.
+  return off, lo, hi, changed_into
+
+
+def _conflict_pairs(road_map, ranges) -> behaviours.ConflictPairs:
+  """Every pair of agents whose routes cover both lanes of a conflict."""
+  lanes = road_map.lanes
   by_lane = {}
   for r, rng in enumerate(ranges):
     for lid in rng:
       by_lane.setdefault(lid, []).append(r)
-  ent = {k: [] for k in ('i', 'j', 'zi_in', 'zi_out', 'zj_in', 'zj_out',
-                         'kind', 'prio')}
+  fields = [f.name for f in dataclasses.fields(behaviours.ConflictPairs)]
+  ent = {k: [] for k in fields}
   for c in road_map.conflicts:
     ai = by_lane.get(c.lane_a)
     aj = by_lane.get(c.lane_b)
@@ -277,250 +260,143 @@ def _prepare(agents, road_map):
         zj0, zj1 = oj + c.b_in, oj + c.b_out
         if zj1 < loj - 0.5 or zj0 > hij + 0.5:
           continue
-        ent['i'].append(i)
-        ent['j'].append(j)
-        ent['zi_in'].append(zi0)
-        ent['zi_out'].append(zi1)
-        ent['zj_in'].append(zj0)
-        ent['zj_out'].append(zj1)
-        ent['kind'].append(c.kind)
-        ent['prio'].append(np.sign(lanes[c.lane_b].priority -
-                                   lanes[c.lane_a].priority))
-  ent = {k: np.asarray(v, np.float64 if k.startswith('z') else np.int64)
-         for k, v in ent.items()}
-  # Lights and stop signs: stop points along each route.
-  light_e = {'r': [], 's': [], 'light': [], 'walk': []}
-  stop_e = {'r': [], 's': []}
+        for key, val in zip(fields, (
+            i, j, zi0, zi1, zj0, zj1, c.kind,
+            np.sign(lanes[c.lane_b].priority - lanes[c.lane_a].priority))):
+          ent[key].append(val)
+  return behaviours.ConflictPairs(**{
+      k: np.asarray(v, np.float64 if k.startswith('z') else np.int64)
+      for k, v in ent.items()})
+
+
+def _stop_lines(lanes, ranges):
+  """(lights, stop signs) along each route."""
+  light = {'agent': [], 's': [], 'light': [], 'walk': []}
+  sign = {'agent': [], 's': []}
   for r, rng in enumerate(ranges):
-    for lid, (o, a, b) in rng.items():
+    for lid, (o, _, _) in rng.items():
       lane = lanes[lid]
       if lane.light >= 0:
         walk = lane.kind == 'walk'
-        light_e['r'].append(r)
-        light_e['s'].append(o + (0.0 if walk else lane.length))
-        light_e['light'].append(lane.light)
-        light_e['walk'].append(walk)
+        light['agent'].append(r)
+        light['s'].append(o + (0.0 if walk else lane.length))
+        light['light'].append(lane.light)
+        light['walk'].append(walk)
       if lane.stop_sign:
-        stop_e['r'].append(r)
-        stop_e['s'].append(o + lane.length)
-  light_e = {k: np.asarray(v) for k, v in light_e.items()}
-  stop_e = {k: np.asarray(v) for k, v in stop_e.items()}
-  return dict(moving=np.asarray(moving), off=off, lo=lo, hi=hi,
-              changed_into=changed_into, gs=gs, l1=l1,
-              l1s=l1s, l2=l2, l2s=l2s, vlim=vlim, ent=ent, light_e=light_e,
-              stop_e=stop_e, num_lanes=num_lanes)
+        sign['agent'].append(r)
+        sign['s'].append(o + lane.length)
+  n = len(sign['agent'])
+  sign.update(light=np.full(n, -1, np.int64), walk=np.zeros(n, bool))
+  return (behaviours.StopLines(**{k: np.asarray(v) for k, v in light.items()}),
+          behaviours.StopLines(**{k: np.asarray(v) for k, v in sign.items()}))
+
+
+def _plan(agents, road_map, moving, num_steps) -> behaviours.RolloutPlan:
+  ag = [agents[i] for i in moving]
+  lanes = road_map.lanes
+  lane_index = {lid: k for k, lid in enumerate(sorted(lanes))}
+  num_lanes = len(lane_index)
+  # Dense lookup lane id -> column (off-lane -1 and unknown -> num_lanes).
+  lookup = np.full(max(lanes) + 2, num_lanes, np.int64)
+  for lid, k in lane_index.items():
+    lookup[lid] = k
+  n = len(moving)
+  pmax = max(len(a.route.s) for a in ag)
+  gs = np.full((n, pmax), np.inf)
+  l1 = np.full((n, pmax), num_lanes, np.int64)
+  l1s = np.zeros((n, pmax))
+  l2 = np.full((n, pmax), num_lanes, np.int64)
+  l2s = np.zeros((n, pmax))
+  vlim = np.zeros((n, pmax))
+  for r, a in enumerate(ag):
+    route = a.route
+    p = len(route.s)
+    gs[r, :p] = route.s
+    l1[r, :p] = lookup[route.lane1]
+    l1s[r, :p] = route.lane1_s
+    l2[r, :p] = lookup[route.lane2]
+    l2s[r, :p] = route.lane2_s
+    if getattr(route, '_vlim', None) is None:
+      route._vlim = speed_limit_profile(route, lanes, 12.0)
+    vlim[r, :p] = route._vlim
+    vlim[r, p:] = vlim[r, p - 1]
+  off, lo, hi, changed_into = _lane_columns(agents, moving, lanes, num_lanes,
+                                            lane_index)
+  ranges = [a.route.lane_ranges() for a in ag]
+  lights, stop_signs = _stop_lines(lanes, ranges)
+  flat = (gs + np.arange(n)[:, None] * 1e6).ravel()
+  return behaviours.RolloutPlan(
+      length=np.array([a.length for a in ag]),
+      route_length=np.array([a.route.length for a in ag]),
+      frozen=np.array([a.frozen for a in ag]),
+      pedestrian=np.array([a.kind == 'pedestrian' for a in ag]),
+      brake_step=np.array([a.brake[0] if a.brake else _BIG for a in ag]),
+      brake_decel=np.array([a.brake[1] if a.brake else 0.0 for a in ag]),
+      brake_target=np.array([a.brake[2] if a.brake else 0.0 for a in ag]),
+      lane_offset=off, lane_lo=lo, lane_hi=hi, changed_into=changed_into,
+      route_s=gs, flat_route_s=np.where(np.isfinite(flat), flat, np.inf),
+      lane1=l1, lane1_s=l1s, lane2=l2, lane2_s=l2s, speed_limit=vlim,
+      num_lanes=num_lanes, conflicts=_conflict_pairs(road_map, ranges),
+      lights=lights,
+      light_states=(np.stack([l.states for l in road_map.lights])
+                    if road_map.lights else
+                    np.zeros((0, num_steps), np.int64)),
+      stop_signs=stop_signs)
 
 
 def simulate(agents, road_map, num_steps: int, trace: int | None = None,
-             trace_log: list | None = None) -> Rollout:
+             trace_log: list | None = None,
+             behaviours_used=behaviours.BEHAVIOURS) -> Rollout:
   """Rolls all agents forward jointly for `num_steps` steps of 0.1 s.
 
   Returns `s`, `v` `[num_steps, N]` for every agent (parked: 0). With
   `trace` (an index among the moving agents), appends `(step, source, gap,
   accel, other)` of its binding constraint to `trace_log` each step
-  (sources: 0/1 lane leads, 2 yields, 3 merge order, 4 lights, 5 stops;
-  other: the agent or light index, -1 for stops).
+  (source: the index of the behaviour in `behaviours.BEHAVIOURS`; other:
+  the agent or light index, -1 for stop signs). `behaviours_used` replaces
+  that tuple (a new behaviour is one more function there).
   """
-  prep = _prepare(agents, road_map)
-  moving = prep['moving']
-  n = len(moving)
+  moving = [i for i, a in enumerate(agents) if a.route is not None]
   ag = [agents[i] for i in moving]
-  length = np.array([a.length for a in ag])
-  route_len = np.array([a.route.length for a in ag])
-  frozen = np.array([a.frozen for a in ag])
-  pedestrian = np.array([a.kind == 'pedestrian' for a in ag])
+  plan = _plan(agents, road_map, moving, num_steps)
+  params = behaviours.Params.of(ag)
+  switches = {}
+  for r, a in enumerate(ag):
+    if a.switch:
+      switches.setdefault(a.switch['step'], []).append((r, a.switch))
   s = np.array([a.s0 for a in ag], np.float64)
   v = np.array([a.v0 for a in ag], np.float64)
-  p = {k: np.array([getattr(a, k) for a in ag], np.float64) for k in (
-      'v_desired', 'headway', 'accel', 'decel', 'min_gap', 't_gap')}
-  switches = sorted({a.switch['step'] for a in ag if a.switch})
-  brake_step = np.array([a.brake[0] if a.brake else _BIG for a in ag])
-  brake_decel = np.array([a.brake[1] if a.brake else 0.0 for a in ag])
-  brake_target = np.array([a.brake[2] if a.brake else 0.0 for a in ag])
-  gs, l1, l1s, l2, l2s, vlim = (prep[k] for k in ('gs', 'l1', 'l1s', 'l2',
-                                                  'l2s', 'vlim'))
-  off, lo, hi = prep['off'], prep['lo'], prep['hi']
-  changed_into = prep['changed_into']
-  num_lanes = prep['num_lanes']
-  pmax = gs.shape[1]
-  rows = np.arange(n)
-  flat = (gs + rows[:, None] * 1e6).ravel()
-  flat = np.where(np.isfinite(flat), flat, np.inf)
-  ent, light_e, stop_e = prep['ent'], prep['light_e'], prep['stop_e']
-  lights = road_map.lights
-  light_states = (np.stack([l.states for l in lights]) if lights else
-                  np.zeros((0, num_steps), np.int64))
-  released = np.zeros(len(stop_e['r']), bool)
-  ei, ej = ent['i'], ent['j']
-  cross = ent['kind'] == lane_graph.CROSS
-  same = ~cross
-  diverge = ent['kind'] == lane_graph.DIVERGE
+  released = np.zeros(len(plan.stop_signs.agent), bool)
+  n = len(moving)
   s_hist = np.zeros((num_steps, n))
   v_hist = np.zeros((num_steps, n))
-  active = np.ones(n, bool)
   for t in range(num_steps):
-    if t in switches:
-      for r, a in enumerate(ag):
-        if a.switch and a.switch['step'] == t:
-          for key, val in a.switch.items():
-            if key != 'step':
-              p[key][r] = val
+    for r, switch in switches.get(t, ()):
+      for key, val in switch.items():
+        if key != 'step':
+          getattr(params, key)[r] = val
     s_hist[t], v_hist[t] = s, v
-    active = s < route_len - 0.1
-    idx = np.searchsorted(flat, s + rows * 1e6, side='right') - 1
-    idx = np.clip(idx - rows * pmax, 0, pmax - 1)
-    ds = s - gs[rows, idx]
-    lane_a, lane_b = l1[rows, idx], l2[rows, idx]
-    sa = l1s[rows, idx] + ds
-    sb = l2s[rows, idx] + ds
-    front = s + length / 2
-    rear = s - length / 2
-    v0 = np.minimum(p['v_desired'], vlim[rows, idx])
-    cand_r, cand_gap, cand_v, cand_j = [], [], [], []
-    # Leads on the lanes of the route ahead: the (i, j) pairs where j's lane
-    # is on i's route (sparse, a few per agent).
-    for lane_j, s_j in ((lane_a, sa), (lane_b, sb)):
-      cols = np.nonzero((lane_j < num_lanes) & active)[0]
-      if not len(cols):
-        continue
-      o = off[:, lane_j[cols]]
-      ii, cc = np.nonzero(np.isfinite(o))
-      jj = cols[cc]
-      lj = lane_j[jj]
-      pos = o[ii, cc] + s_j[jj]
-      si = s[ii]
-      lo_ij = lo[ii, lj]
-      # The lane an agent is in counts ahead whatever its plan (a planned
-      # lane change must not change who it follows before it starts); lanes
-      # entered by a lane change count once it has begun.
-      own = lane_a[ii] == lj
-      started = ~changed_into[ii, lj] | (si >= lo_ij)
-      ok = ((((pos >= lo_ij - 1.0) & (pos <= hi[ii, lj] + 1.0)) | own) &
-            started & (pos > si) & (pos - si < 80.0) & (ii != jj))
-      ii, jj = ii[ok], jj[ok]
-      gap = pos[ok] - si[ok] - (length[ii] + length[jj]) / 2
-      if not len(gap):
-        continue
-      order = np.lexsort((gap, ii))
-      first = order[np.concatenate([[True], ii[order][1:] != ii[order][:-1]])]
-      cand_r.append(ii[first])
-      cand_gap.append(gap[first])
-      cand_v.append(v[jj[first]])
-      cand_j.append(jj[first])
-    if len(ei):
-      fi, fj = front[ei], front[ej]
-      ri, rj = rear[ei], rear[ej]
-      vi, vj = v[ei], v[ej]
-      eta_i = np.maximum(ent['zi_in'] - fi, 0) / np.maximum(vi, 0.3)
-      eta_j = np.maximum(ent['zj_in'] - fj, 0) / np.maximum(vj, 0.3)
-      live = active[ei] & active[ej]
-      tie = ent['prio'] == 0
-      j_prio = (ent['prio'] > 0) | (tie & ((eta_j < eta_i - 0.2) | (
-          (np.abs(eta_j - eta_i) <= 0.2) & (ej < ei))))
-      stop_i = (ent['zi_in'] - fi) > vi**2 / (2 * 4.5)
-      j_cleared = rj > ent['zj_out'] + 0.5
-      # Crossing zones.
-      i_before = fi < ent['zi_in']
-      j_occ = (fj >= ent['zj_in']) & ~j_cleared
-      j_committed = ~j_cleared & (j_occ | (
-          ((ent['zj_in'] - fj) <= vj**2 / (2 * 4.5)) & (vj > 0.5)))
-      # i's own arrival is judged accelerating from its speed (a car waiting
-      # at the zone reaches it in ~1-2 s, not in distance / crawl speed),
-      # so a waiting car still accepts a gap; j's is judged at its speed
-      # (a car held at a red light is no threat).
-      d_i = np.maximum(ent['zi_in'] - fi, 0)
-      a_i = p['accel'][ei]
-      eta_i_go = np.minimum(eta_i, (np.sqrt(vi**2 + 2 * a_i * d_i) - vi) / a_i)
-      gap_acc = (eta_j - eta_i_go) < p['t_gap'][ei]
-      yield_cross = cross & live & i_before & ~j_cleared & (
-          j_occ | (j_prio & gap_acc & stop_i) |
-          (j_committed & (eta_j < eta_i + 1.0)))
-      # Merge / diverge zones: follow whoever is further along.
-      prog_i = fi - ent['zi_in']
-      prog_j = fj - ent['zj_in']
-      near = (prog_i > -40) & (prog_j > -40) & (rj <= ent['zj_out'] + 0.5) & (
-          ri <= ent['zi_out'])
-      j_ahead = prog_j > prog_i
-      i_prio = ent['prio'] < 0
-      # Committed to a merge: in the zone, or moving and unable to stop
-      # comfortably before it (an agent waiting at the line is not).
-      committed_j = (prog_j > 0) | ((prog_j > -vj**2 / (2 * 3.0)) & (vj > 1.0))
-      follow = same & live & near & j_ahead & (
-          diverge | tie | ~i_prio | committed_j)
-      committed_i = (prog_i > 0) | ((prog_i > -vi**2 / (2 * 3.0)) & (vi > 1.0))
-      # Gap acceptance before a merge: judged by time, so a car still far
-      # back on the main lane counts if it arrives soon after i.
-      approaching = (prog_i > -50) & (eta_j < 10.0) & (
-          rj <= ent['zj_out'] + 0.5) & (ri <= ent['zi_out'])
-      yield_merge = (same & ~diverge & live & approaching & ~j_ahead &
-                     (ent['prio'] > 0) & ~committed_i & gap_acc)
-      y = yield_cross | yield_merge
-      cand_j += [ej[y], ej[follow]]
-      cand_r.append(ei[y])
-      cand_gap.append((ent['zi_in'] - 0.5 - fi)[y])
-      cand_v.append(np.zeros(int(y.sum())))
-      cand_r.append(ei[follow])
-      # Until i reaches the zone it need only be able to stop at its entry,
-      # so a car alongside is followed gradually, not braked for at once.
-      rel_gap = np.maximum(prog_j - prog_i - length[ej], -prog_i)
-      cand_gap.append(rel_gap[follow])
-      cand_v.append(vj[follow])
-    if len(light_e['r']):
-      lr = light_e['r']
-      st = light_states[light_e['light'], t]
-      gap = light_e['s'] - front[lr]
-      stop_dist = v[lr]**2 / (2 * 3.5)
-      walk = light_e['walk'].astype(bool)
-      red = st == 4
-      yellow = st == 5
-      must = np.where(walk, (red | yellow) & (front[lr] - length[lr] <
-                                              light_e['s']),
-                      (red | (yellow & (gap > stop_dist))) & (gap > -0.3))
-      must &= gap > -0.3
-      cand_j.append(light_e['light'][must])
-      cand_r.append(lr[must])
-      # A vehicle comes to rest 1 m before its line; a pedestrian (whose
-      # IDM rest gap is `min_gap`) 0.2 m before the kerb-side start of its
-      # crosswalk, inside the `gap > -0.3` band, so a red holds it there.
-      margin = np.where(walk, p['min_gap'][lr] - 0.2, 1.0)
-      cand_gap.append((gap + margin)[must])
-      cand_v.append(np.zeros(int(must.sum())))
-    if len(stop_e['r']):
-      sr = stop_e['r']
-      gap = stop_e['s'] - front[sr]
-      released |= (v[sr] < 0.3) & (gap < 3.5)
-      released |= gap < -0.3
-      hold = ~released
-      cand_j.append(np.full(int(hold.sum()), -1))
-      cand_r.append(sr[hold])
-      cand_gap.append(gap[hold] + 1.0)
-      cand_v.append(np.zeros(int(hold.sum())))
-    # IDM.
-    free = p['accel'] * (1 - (v / np.maximum(v0, 0.1))**4)
+    state = behaviours.remember(
+        plan, behaviours.step_state(plan, params, t, s, v, released))
+    released = state.released
+    parts = [b(plan, state) for b in behaviours_used]
+    constraints = behaviours.Constraints.concat(parts)
+    free = behaviours.free_road(state)
     acc = free.copy()
-    cr = np.concatenate(cand_r).astype(np.int64)
-    if len(cr):
-      cg = np.maximum(np.concatenate(cand_gap), 0.1)
-      cv = np.concatenate(cand_v)
-      vc = v[cr]
-      star = p['min_gap'][cr] + np.maximum(
-          0.0, vc * p['headway'][cr] + vc * (vc - cv) /
-          (2 * np.sqrt(p['accel'][cr] * p['decel'][cr])))
-      ca = free[cr] - p['accel'][cr] * (star / cg)**2
-      np.minimum.at(acc, cr, ca)
-      if trace is not None and (cr == trace).any():
-        src = np.concatenate([np.full(len(c), k) for k, c in
-                              enumerate(cand_r)])
-        k = np.nonzero(cr == trace)[0][np.argmin(ca[cr == trace])]
-        other = np.concatenate(cand_j)[k]
-        trace_log.append((t, int(src[k]), float(cg[k]), float(ca[k]),
-                          int(other)))
-    braking = (t >= brake_step) & (v > brake_target + 0.05)
-    acc = np.where(braking, np.minimum(acc, -brake_decel), acc)
-    acc = np.where(t >= brake_step, np.minimum(
-        acc, np.where(v > brake_target, acc, 0.0)), acc)
-    acc = np.clip(acc, -MAX_BRAKE, np.where(pedestrian, 1.0, MAX_ACCEL))
-    acc = np.where(frozen | ~active, 0.0, acc)
+    if len(constraints.agent):
+      lead_acc = behaviours.idm_interaction(state, free, constraints)
+      np.minimum.at(acc, constraints.agent, lead_acc)
+      if trace is not None and (constraints.agent == trace).any():
+        source = np.concatenate([np.full(len(p.agent), k)
+                                 for k, p in enumerate(parts)])
+        mine = np.nonzero(constraints.agent == trace)[0]
+        k = mine[np.argmin(lead_acc[mine])]
+        trace_log.append((t, int(source[k]),
+                          float(max(constraints.gap[k],
+                                    behaviours.MIN_IDM_GAP)),
+                          float(lead_acc[k]), int(constraints.other[k])))
+    acc = behaviours.apply_brakes_and_limits(plan, state, acc, MAX_ACCEL,
+                                             MAX_BRAKE)
     v_next = np.maximum(v + acc * DT, 0.0)
     s = s + (v + v_next) / 2 * DT
     v = v_next

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from cplanner_jax.scenarios import lane_graph, maps, polyline, traffic
+from cplanner_jax.scenarios import behaviours, lane_graph, maps, polyline, traffic
 
 
 def _straight(y, length=200.0, heading=0.0, start=(0.0, 0.0)):
@@ -99,3 +99,42 @@ def test_entering_vehicles_arrive_over_time_behind_a_queue():
           (lengths[:-1] + lengths[1:]) / 2)     # each behind the previous
   assert gaps.min() > 0.5
   assert out.v[-1, 1:].max() < 0.1             # all queued at the end
+
+
+def test_stop_sign_holds_until_stopped_then_releases():
+  lane = lane_graph.Lane(1, _straight(0.0, length=60.0), successors=[2],
+                         stop_sign=True)
+  after = lane_graph.Lane(2, _straight(0.0, length=100.0, start=(60.0, 0.0)))
+  road_map = _map([lane, after])
+  route = traffic.route_from_lanes(road_map.lanes, [1, 2])
+  out = traffic.simulate([_agent(route, 10.0, 10.0, 12.0)], road_map, 200)
+  front = out.s[:, 0] + 4.5 / 2
+  at_line = front > 60.0 - behaviours.STOP_REACH
+  # It comes to rest before the line ...
+  stopped = np.nonzero(at_line & (out.v[:, 0] < behaviours.STOP_SPEED))[0]
+  assert len(stopped) and front[:stopped[0]].max() < 60.0
+  # ... and then drives on through the junction.
+  assert front[-1] > 80.0 and out.v[-1, 0] > 3.0
+
+
+def test_a_new_behaviour_is_a_new_function():
+  lane = lane_graph.Lane(1, _straight(0.0))
+  road_map = _map([lane])
+  route = traffic.route_from_lanes(road_map.lanes, [1])
+  wall = 70.0
+
+  def wall_ahead(plan, state):
+    del plan
+    # A virtual stopped lead at `wall` for agent 0 only.
+    return behaviours.Constraints.virtual_stops(
+        np.array([0]), np.array([wall - state.front[0]]), np.array([-1]))
+
+  agents = [_agent(route, 10.0, 10.0, 12.0), _agent(route, 5.0, 10.0, 12.0)]
+  free = traffic.simulate(agents, road_map, 150)
+  walled = traffic.simulate(agents, road_map, 150, behaviours_used=(
+      *behaviours.BEHAVIOURS, wall_ahead))
+  assert free.s[-1, 0] + 4.5 / 2 > wall + 50.0
+  assert walled.s[:, 0].max() + 4.5 / 2 < wall
+  assert walled.v[-1, 0] < 0.05
+  # The follower now queues behind agent 0 without touching it.
+  assert (walled.s[:, 0] - walled.s[:, 1]).min() > 4.5
