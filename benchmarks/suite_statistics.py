@@ -1,13 +1,17 @@
-"""Statistics of generated scenarios next to the three real WOMD records.
+"""Generated scenes against real WOMD ones: the realism table of issue 12.
 
-    .venv/bin/python benchmarks/suite_statistics.py [--num 96] [--workers 2]
-        [--data 'DIR/validation.tfrecord@K']
+    .venv/bin/python benchmarks/suite_statistics.py [--num 200] [--seed 7]
+        [--workers 2] [--data 'DIR/validation.tfrecord@K'] [--real SPEC ...]
 
 Generated scenarios come from `--data` (read back through the project's
 reader, i.e. exactly what training sees) or are generated in-process
-(validation split, seed 0). Real scenarios are read from
-../shared/data/womd/ (skipped when absent; never copied). Prints a markdown
-table and writes benchmarks/results/suite_statistics.json.
+(validation split, `--seed`). Real scenarios are the shared records in
+../shared/data/womd/ (skipped when absent; never copied) plus any `--real`
+record spec (tf.Example or Scenario protos, e.g. a WOMD shard). Each row is
+the median over scenes, p10-p90 in brackets, or the share of scenes; the
+ratio is generated / real. The statistics are defined in
+`cplanner_jax/scenarios/statistics.py`. Prints a markdown table and writes
+benchmarks/results/suite_statistics.json.
 """
 
 import argparse
@@ -22,101 +26,94 @@ sys.path.insert(0, str(ROOT))
 from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax.data import reader  # noqa: E402
-from cplanner_jax.data.datatypes import CURRENT_TIME_INDEX, MapType  # noqa: E402
-from cplanner_jax.scenarios import generate  # noqa: E402
+from cplanner_jax.scenarios import generate, statistics  # noqa: E402
 
 WOMD = ROOT.parent / 'shared' / 'data' / 'womd'
-REAL = ('motion_data_one_example.tfrecord', 'motion_data_one_scenario.tfrecord',
-        'womd_scenario_input.tfrecord')
+SHARED = ('motion_data_one_example.tfrecord',
+          'motion_data_one_scenario.tfrecord', 'womd_scenario_input.tfrecord')
+
+# (statistic, label, how it is summarised: median or share of scenes)
+ROWS = (
+    ('sdc_speed_current', 'SDC speed at frame 10 (m/s)', 'median'),
+    ('sdc_stopped_current', 'SDC stopped at frame 10 (share)', 'share'),
+    ('sdc_peak_accel', 'SDC peak |accel|, 0.5 s smoothed (m/s^2)', 'median'),
+    ('sdc_peak_jerk', 'SDC peak |jerk|, smoothed (m/s^3)', 'median'),
+    ('lane_polylines', 'lane polylines within 50 m', 'median'),
+    ('lane_m', 'lane-centre metres within 50 m', 'median'),
+    ('road_edge_m', 'road edge within 50 m (m)', 'median'),
+    ('lane_share_freeway', 'freeway share of lane metres', 'mean'),
+    ('lane_share_bike', 'bike-lane share of lane metres', 'mean'),
+    ('has_stop_sign', 'scenes with a stop sign (share)', 'share'),
+    ('has_crosswalk', 'scenes with a crosswalk (share)', 'share'),
+    ('min_vehicle_gap', 'smallest gap between vehicle boxes at frame 10 (m)',
+     'median'),
+    ('nearest_object', 'nearest object to the SDC at frame 10 (m)', 'median'),
+)
 
 
-def scenario_stats(scenario) -> dict:
-  traj = scenario.log_trajectory
-  valid = np.asarray(traj.valid)
-  meta = scenario.object_metadata
-  present = valid.any(1)
-  types = np.asarray(meta.object_types)[present]
-  sdc = int(np.argmax(np.asarray(meta.is_sdc)))
-  speed = np.hypot(np.asarray(traj.vel_x)[sdc], np.asarray(traj.vel_y)[sdc])
-  sdc_valid = valid[sdc]
-  rg = scenario.roadgraph_points
-  rg_valid = np.asarray(rg.valid)
-  edge = np.asarray(rg.is_road_edge)
-  x, y, ids = (np.asarray(a) for a in (rg.x, rg.y, rg.ids))
-  seg = np.hypot(np.diff(x), np.diff(y))
-  same = edge[1:] & edge[:-1] & (ids[1:] == ids[:-1])
-  return {
-      'objects': int(present.sum()),
-      'valid_current': int(valid[:, CURRENT_TIME_INDEX].sum()),
-      'sdc_speed_current': float(speed[CURRENT_TIME_INDEX]),
-      'sdc_speed_mean': float(speed[sdc_valid].mean()),
-      'roadgraph_points': int(rg_valid.sum()),
-      'road_edge_m': float(seg[same].sum()),
-      'lane_points': int((rg_valid & (np.asarray(rg.types) ==
-                                      MapType.LANE_SURFACE_STREET)).sum()),
-      'vehicle': float((types == 1).mean()),
-      'pedestrian': float((types == 2).mean()),
-      'cyclist': float((types == 3).mean()),
-  }
+def summarise(stats: list[dict]) -> dict:
+  out = {}
+  for key, _, how in ROWS:
+    vals = np.array([s[key] for s in stats], np.float64)
+    vals = vals[np.isfinite(vals)]
+    if not len(vals):
+      out[key] = {'value': float('nan'), 'n': 0}
+      continue
+    value = float(np.median(vals)) if how == 'median' else float(vals.mean())
+    out[key] = {'value': value, 'p10': float(np.percentile(vals, 10)),
+                'p90': float(np.percentile(vals, 90)), 'n': int(len(vals))}
+  return out
 
 
-COLUMNS = ('objects', 'valid_current', 'sdc_speed_current', 'sdc_speed_mean',
-           'roadgraph_points', 'road_edge_m', 'vehicle', 'pedestrian',
-           'cyclist')
+def _cell(summary, key, how):
+  s = summary[key]
+  if not s['n']:
+    return 'n/a'
+  if how == 'median':
+    return f"{s['value']:.2f} [{s['p10']:.2f}-{s['p90']:.2f}]"
+  return f"{s['value']:.0%}"
+
+
+def table(generated: dict, real: dict, num_gen: int, num_real: int) -> str:
+  lines = [f'| statistic | generated (n={num_gen}) | real (n={num_real}) '
+           '| ratio |', '|---|---|---|---|']
+  for key, label, how in ROWS:
+    g, r = generated[key]['value'], real[key]['value']
+    ratio = (f'{g / r:.2f}' if np.isfinite(g) and np.isfinite(r) and r != 0
+             else 'n/a')
+    lines.append(f'| {label} | {_cell(generated, key, how)} | '
+                 f'{_cell(real, key, how)} | {ratio} |')
+  return '\n'.join(lines)
 
 
 def main():
   parser = argparse.ArgumentParser()
-  parser.add_argument('--num', type=int, default=96)
+  parser.add_argument('--num', type=int, default=200)
+  parser.add_argument('--seed', type=int, default=7)
   parser.add_argument('--workers', type=int, default=2)
   parser.add_argument('--data', default=None)
+  parser.add_argument('--real', nargs='*', default=[])
   parser.add_argument('--out', default=str(ROOT / 'benchmarks' / 'results' /
                                            'suite_statistics.json'))
   args = parser.parse_args()
-  rows = {}
-  for name in REAL:
-    path = WOMD / name
-    if path.exists():
-      scenario = next(iter(reader.read_scenarios(str(path))))
-      rows[f'WOMD {scenario.id}'] = scenario_stats(scenario)
+  real_specs = [str(WOMD / n) for n in SHARED if (WOMD / n).exists()]
+  real_specs += args.real
+  real = [statistics.scenario_statistics(s) for spec in real_specs
+          for s in reader.read_scenarios(spec)]
   if args.data:
-    gen = [scenario_stats(s) for s in reader.read_scenarios(args.data)]
-    families = None
+    gen = [statistics.scenario_statistics(s)
+           for s in reader.read_scenarios(args.data)]
   else:
     config = generate.load_config()
-    gen, families = [], {}
-    for scenario, info in generate.generate('validation', args.num, 0, config,
-                                            args.workers):
-      stats = scenario_stats(scenario)
-      gen.append(stats)
-      families.setdefault(info['family'], []).append(stats)
-  summary = {}
-  for key in COLUMNS:
-    vals = np.array([g[key] for g in gen])
-    summary[key] = {'mean': float(vals.mean()), 'min': float(vals.min()),
-                    'max': float(vals.max())}
-  print('| source | objects | valid @10 | SDC speed @10 (m/s) | SDC mean speed '
-        '| roadgraph pts | road-edge m | vehicle | pedestrian | cyclist |')
-  print('|---|---|---|---|---|---|---|---|---|---|')
-  fmt = lambda k, v: (f'{v:.0%}' if k in ('vehicle', 'pedestrian', 'cyclist')
-                      else f'{v:.1f}' if 'speed' in k else f'{v:.0f}')
-  for name, row in rows.items():
-    print(f'| {name} | ' + ' | '.join(fmt(k, row[k]) for k in COLUMNS) + ' |')
-  print(f'| generated (n={len(gen)}) mean | ' + ' | '.join(
-      fmt(k, summary[k]['mean']) for k in COLUMNS) + ' |')
-  print('| generated min-max | ' + ' | '.join(
-      f"{fmt(k, summary[k]['min'])}-{fmt(k, summary[k]['max'])}"
-      for k in COLUMNS) + ' |')
-  per_family = {}
-  if families:
-    for fam, stats in sorted(families.items()):
-      per_family[fam] = {k: float(np.mean([s[k] for s in stats]))
-                         for k in COLUMNS}
-      print(f'| {fam} (n={len(stats)}) | ' + ' | '.join(
-          fmt(k, per_family[fam][k]) for k in COLUMNS) + ' |')
+    gen = [statistics.scenario_statistics(s) for s, _ in generate.generate(
+        'validation', args.num, args.seed, config, args.workers)]
+  gen_summary, real_summary = summarise(gen), summarise(real)
+  print(table(gen_summary, real_summary, len(gen), len(real)))
   write_results(args.out, {
-      'real': rows, 'generated': summary, 'per_family': per_family,
-      'num_generated': len(gen)})
+      'generated': gen_summary, 'real': real_summary,
+      'real_per_scene': real, 'real_specs': real_specs,
+      'num_generated': len(gen), 'num_real': len(real),
+      'generated_source': args.data or f'validation seed {args.seed}'})
 
 
 if __name__ == '__main__':
