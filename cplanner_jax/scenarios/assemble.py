@@ -29,19 +29,20 @@ def rollout_scene(scene: families.Scene) -> traffic.Rollout:
   in the first pass; the second pass is identical up to that point.
   """
   agents = scene.agents
-  out = traffic.simulate(agents, scene.road_map, families.NUM_STEPS)
-  changed = False
-  for i, a in enumerate(agents):
-    if a.lane_change and a.route is not None:
-      lc = a.lane_change
-      start = float(out.s[lc['step'], i])
-      a.route = traffic.lane_change_route(a.route, lc['target'], start,
-                                          lc['length'])
-      a.lane_change = None
-      changed = True
-  if changed:
-    out = traffic.simulate(agents, scene.road_map, families.NUM_STEPS)
-  return out
+  changes = [i for i, a in enumerate(agents)
+             if a.lane_change and a.route is not None]
+  if not changes:
+    return traffic.simulate(agents, scene.road_map, families.NUM_STEPS)
+  # The rollout is causal: the first pass need only reach the last start.
+  last = max(agents[i].lane_change['step'] for i in changes)
+  first = traffic.simulate(agents, scene.road_map, last + 1)
+  for i in changes:
+    lc = agents[i].lane_change
+    start = float(first.s[lc['step'], i])
+    agents[i].route = traffic.lane_change_route(agents[i].route, lc['target'],
+                                                start, lc['length'])
+    agents[i].lane_change = None
+  return traffic.simulate(agents, scene.road_map, families.NUM_STEPS)
 
 
 def _trajectories(scene, out):

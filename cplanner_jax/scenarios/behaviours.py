@@ -134,6 +134,7 @@ class RolloutPlan:
   brake_decel: np.ndarray  # [N]
   brake_target: np.ndarray  # [N]
   lane_offset: np.ndarray  # [N, K+1]: lane_s = route_s - offset (nan: off)
+  lane_covered: np.ndarray  # [N, K+1]: the offset is finite
   lane_lo: np.ndarray  # [N, K+1]: route arc length range on that lane
   lane_hi: np.ndarray  # [N, K+1]
   changed_into: np.ndarray  # [N, K+1]: lane entered by a lane change
@@ -207,17 +208,18 @@ def step_state(plan: RolloutPlan, params: Params, t: int, s, v,
   rows = np.arange(n)
   # The route point at or before s, found in one search over all rows.
   idx = np.searchsorted(plan.flat_route_s, s + rows * 1e6, side='right') - 1
-  idx = np.clip(idx - rows * num_points, 0, num_points - 1)
-  ds = s - plan.route_s[rows, idx]
+  # Flat indices: one gather per array instead of a 2-D fancy index.
+  idx = np.clip(idx - rows * num_points, 0, num_points - 1) + rows * num_points
+  at = lambda a: a.ravel()[idx]
+  ds = s - at(plan.route_s)
   front, rear = s + plan.length / 2, s - plan.length / 2
   active = s < plan.route_length - 0.1
   return StepState(
       t=t, s=s, v=v, params=params, front=front, rear=rear,
       active=active,
-      lane_a=plan.lane1[rows, idx], lane_b=plan.lane2[rows, idx],
-      sa=plan.lane1_s[rows, idx] + ds, sb=plan.lane2_s[rows, idx] + ds,
-      desired_speed=np.minimum(params.v_desired,
-                               plan.speed_limit[rows, idx]),
+      lane_a=at(plan.lane1), lane_b=at(plan.lane2),
+      sa=at(plan.lane1_s) + ds, sb=at(plan.lane2_s) + ds,
+      desired_speed=np.minimum(params.v_desired, at(plan.speed_limit)),
       released=released,
       arrivals=(_arrivals(plan.conflicts, params, front, rear, v, active)
                 if len(plan.conflicts.i) else None))
@@ -231,11 +233,10 @@ def lane_leads(plan: RolloutPlan, state: StepState) -> Constraints:
     cols = np.nonzero((lane_j < plan.num_lanes) & state.active)[0]
     if not len(cols):
       continue
-    o = plan.lane_offset[:, lane_j[cols]]
-    ii, cc = np.nonzero(np.isfinite(o))
+    ii, cc = np.nonzero(plan.lane_covered[:, lane_j[cols]])
     jj = cols[cc]
     lj = lane_j[jj]
-    pos = o[ii, cc] + s_j[jj]
+    pos = plan.lane_offset[ii, lj] + s_j[jj]
     si = state.s[ii]
     lo_ij = plan.lane_lo[ii, lj]
     # The lane an agent is in counts ahead whatever its plan (a planned

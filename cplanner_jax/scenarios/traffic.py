@@ -333,7 +333,7 @@ def _plan(agents, road_map, moving, num_steps) -> behaviours.RolloutPlan:
       brake_step=np.array([a.brake[0] if a.brake else _BIG for a in ag]),
       brake_decel=np.array([a.brake[1] if a.brake else 0.0 for a in ag]),
       brake_target=np.array([a.brake[2] if a.brake else 0.0 for a in ag]),
-      lane_offset=off, lane_lo=lo, lane_hi=hi, changed_into=changed_into,
+      lane_offset=off, lane_covered=np.isfinite(off), lane_lo=lo, lane_hi=hi, changed_into=changed_into,
       route_s=gs, flat_route_s=np.where(np.isfinite(flat), flat, np.inf),
       lane1=l1, lane1_s=l1s, lane2=l2, lane2_s=l2s, speed_limit=vlim,
       num_lanes=num_lanes, conflicts=_conflict_pairs(road_map, ranges),
