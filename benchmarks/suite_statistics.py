@@ -34,10 +34,15 @@ SHARED = ('motion_data_one_example.tfrecord',
 
 # (statistic, label, how it is summarised: median or share of scenes)
 ROWS = (
+    ('objects', 'objects valid in some frame', 'median'),
+    ('valid_current', 'objects valid at frame 10', 'median'),
+    ('vehicle_share', 'vehicle share of objects', 'mean'),
+    ('pedestrian_share', 'pedestrian share of objects', 'mean'),
+    ('cyclist_share', 'cyclist share of objects', 'mean'),
     ('sdc_speed_current', 'SDC speed at frame 10 (m/s)', 'median'),
     ('sdc_stopped_current', 'SDC stopped at frame 10 (share)', 'share'),
-    ('sdc_peak_accel', 'SDC peak |accel|, 0.5 s smoothed (m/s^2)', 'median'),
-    ('sdc_peak_jerk', 'SDC peak |jerk|, smoothed (m/s^3)', 'median'),
+    ('sdc_peak_accel', 'SDC peak \\|accel\\|, 0.5 s smoothed (m/s^2)', 'median'),
+    ('sdc_peak_jerk', 'SDC peak \\|jerk\\|, smoothed (m/s^3)', 'median'),
     ('lane_polylines', 'lane polylines within 50 m', 'median'),
     ('lane_m', 'lane-centre metres within 50 m', 'median'),
     ('road_edge_m', 'road edge within 50 m (m)', 'median'),

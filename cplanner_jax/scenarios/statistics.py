@@ -5,6 +5,8 @@ or real, read through the same reader) and returns plain floats, so that the
 suite's realism is measured on exactly what training sees.
 
 Definitions (the rows of `benchmarks/suite_statistics.py`):
+  * Objects valid in any frame, valid at the current frame, and the shares
+    of vehicles, pedestrians and cyclists among them.
   * SDC speed at the current frame (10); "stopped" is below `STOPPED_SPEED`.
   * SDC peak |accel| and |jerk|: the speed, then its derivative, each
     smoothed by a centred `SMOOTH_FRAMES` (0.5 s) mean, over the SDC's
@@ -181,7 +183,20 @@ def object_spacing(scenario) -> dict:
   return out
 
 
+def object_counts(scenario) -> dict:
+  valid = _np(scenario.log_trajectory.valid)
+  present = valid.any(1)
+  types = _np(scenario.object_metadata.object_types)[present]
+  shares = {f'{name}_share': float((types == t).mean()) if len(types) else 0.0
+            for name, t in (('vehicle', datatypes.ObjectType.VEHICLE),
+                            ('pedestrian', datatypes.ObjectType.PEDESTRIAN),
+                            ('cyclist', datatypes.ObjectType.CYCLIST))}
+  return {'objects': float(present.sum()),
+          'valid_current': float(valid[:, CURRENT_TIME_INDEX].sum()),
+          **shares}
+
+
 def scenario_statistics(scenario) -> dict:
   """Every statistic of one scenario (floats; nan where undefined)."""
-  return {**sdc_kinematics(scenario), **map_contents(scenario),
-          **object_spacing(scenario)}
+  return {**object_counts(scenario), **sdc_kinematics(scenario),
+          **map_contents(scenario), **object_spacing(scenario)}

@@ -107,3 +107,17 @@ def test_spacing_of_three_vehicles_ignores_the_invalid_one():
                                            valid=valid))
   assert stats['min_vehicle_gap'] == pytest.approx(0.5)
   assert stats['nearest_object'] == pytest.approx(4.5)
+
+
+def test_object_counts_and_type_shares():
+  valid = np.zeros((4, T), bool)
+  valid[:3, 5:] = True
+  valid[1, CURRENT_TIME_INDEX] = False
+  scene = _scene(np.zeros(T), x=np.zeros((4, T)), y=np.zeros((4, T)),
+                 valid=valid)
+  scene.object_metadata.object_types = np.array([1, 2, 1, 3], np.int32)
+  stats = statistics.object_counts(scene)
+  assert stats['objects'] == 3 and stats['valid_current'] == 2
+  assert stats['vehicle_share'] == pytest.approx(2 / 3)
+  assert stats['pedestrian_share'] == pytest.approx(1 / 3)
+  assert stats['cyclist_share'] == 0.0
