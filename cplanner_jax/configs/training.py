@@ -78,6 +78,7 @@ def get_config(kind: str = 'consistency',
   config.optimizer.final_div_factor = 1e4
   config.optimizer.b1 = 0.9
   config.optimizer.b2 = 0.999
+  config.optimizer.eps = 1e-8  # Adam's; optax's default
   config.optimizer.grad_clip_norm = 1.0
   # EMA of the parameters: validation and the exported planner use it.
   config.ema_decay = 0.999

@@ -92,7 +92,8 @@ def make_optimizer(config: ml_collections.ConfigDict,
   """Clipping, then Adam on `schedule`."""
   opt = config.optimizer
   return optax.chain(optax.clip_by_global_norm(opt.grad_clip_norm),
-                     optax.adam(schedule, b1=opt.b1, b2=opt.b2))
+                     optax.adam(schedule, b1=opt.b1, b2=opt.b2,
+                                eps=opt.eps))
 
 
 def sample_config(config: ml_collections.ConfigDict

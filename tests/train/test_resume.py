@@ -13,15 +13,19 @@ from tests.train import train_testlib
 
 
 # One uninterrupted single-device run serves as the reference of both the
-# kill-and-resume and the four-device tests. Few steps: Adam's normalised
-# step lets a near-zero gradient's last-bit change (another reduction
-# order) grow by up to lr a step; over 12 steps one bias measured 36 % of
-# lr x steps apart, over 4 steps every parameter stayed within 0.4 %.
+# kill-and-resume and the four-device tests. Few steps, and a larger Adam
+# eps: Adam's normalised step turns a near-zero gradient whose sign flips
+# with the reduction order (4 devices sum in another order) into +-lr a
+# step. With eps 1e-8, one route-encoder bias ended 18 % of lr x steps
+# apart over 4 steps (suite 2.0 data); eps 1e-5 damps only gradients far
+# below the ones that train.
 REFERENCE_STEPS = 4
+ADAM_EPS = 1e-5
 
 
 def _reference_config(config):
   config.num_train_steps = REFERENCE_STEPS
+  config.optimizer.eps = ADAM_EPS
   config.checkpoint_every = 1
   config.validation.num_scenarios = 0  # one compile less per run
   return config
