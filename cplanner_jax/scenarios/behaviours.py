@@ -24,6 +24,9 @@ import numpy as np
 from cplanner_jax.data.datatypes import TrafficLightState
 from cplanner_jax.scenarios import lane_graph
 
+# Route arc lengths stay below this (m): the rows of the one flat search
+# that finds every agent's route point.
+ROW_STRIDE = 1e6
 # Leads farther ahead on the route's lanes than this are ignored (m).
 LEAD_LOOKAHEAD = 80.0
 # A lead counts this far outside the part of its lane the route covers (m).
@@ -71,6 +74,11 @@ MIN_IDM_GAP = 0.1
 MIN_DESIRED_SPEED = 0.1
 # A scheduled brake holds until the speed is within this of its target.
 BRAKE_TOLERANCE = 0.05
+# Slowing down to a lower desired speed (a new limit, a decision) is
+# comfortable: IDM's free-road term, 1 - (v / v0)^4, would brake at many
+# times `decel`. It is bounded by the agent's comfortable deceleration, and
+# by no less than this (m/s^2: the route profile's preview braking).
+FREE_ROAD_MIN_BRAKE = 2.0
 # Walkers accelerate gently (m/s^2).
 PEDESTRIAN_MAX_ACCEL = 1.0
 
@@ -133,13 +141,17 @@ class RolloutPlan:
   brake_step: np.ndarray  # [N], scheduled brakes (inf-like when none)
   brake_decel: np.ndarray  # [N]
   brake_target: np.ndarray  # [N]
+  max_jerk: np.ndarray  # [N] rise rate of the acceleration (inf: none)
+  hold_s: np.ndarray  # [N] a held virtual stop line (inf: none)
+  hold_from: np.ndarray  # [N] the steps it holds in: [from, until)
+  hold_until: np.ndarray  # [N]
   lane_offset: np.ndarray  # [N, K+1]: lane_s = route_s - offset (nan: off)
   lane_covered: np.ndarray  # [N, K+1]: the offset is finite
   lane_lo: np.ndarray  # [N, K+1]: route arc length range on that lane
   lane_hi: np.ndarray  # [N, K+1]
   changed_into: np.ndarray  # [N, K+1]: lane entered by a lane change
   route_s: np.ndarray  # [N, P] (inf past the route's end)
-  flat_route_s: np.ndarray  # [N * P] row r's points offset by r * 1e6
+  flat_route_s: np.ndarray  # [N * P] row r's points + r * ROW_STRIDE
   lane1: np.ndarray  # [N, P] lane column of each route point
   lane1_s: np.ndarray  # [N, P]
   lane2: np.ndarray  # [N, P] second lane while changing lanes
@@ -207,7 +219,8 @@ def step_state(plan: RolloutPlan, params: Params, t: int, s, v,
   n, num_points = plan.route_s.shape
   rows = np.arange(n)
   # The route point at or before s, found in one search over all rows.
-  idx = np.searchsorted(plan.flat_route_s, s + rows * 1e6, side='right') - 1
+  idx = np.searchsorted(plan.flat_route_s, s + rows * ROW_STRIDE,
+                        side='right') - 1
   # Flat indices: one gather per array instead of a 2-D fancy index.
   idx = np.clip(idx - rows * num_points, 0, num_points - 1) + rows * num_points
   at = lambda a: a.ravel()[idx]
@@ -403,16 +416,27 @@ def remember(plan: RolloutPlan, state: StepState) -> StepState:
   return dataclasses.replace(state, released=released)
 
 
+def holds(plan: RolloutPlan, state: StepState) -> Constraints:
+  """A scripted wait: an agent stays behind its hold line until its step
+  (a driver waiting behind an obstacle for oncoming traffic to pass)."""
+  gap = plan.hold_s - state.front
+  held = np.nonzero((state.t >= plan.hold_from) &
+                    (state.t < plan.hold_until) & (gap > -LINE_TOLERANCE))[0]
+  return Constraints.virtual_stops(held, gap[held] + VEHICLE_LINE_MARGIN,
+                                   np.full(len(held), -1))
+
+
 # Sources of constraints, in the order `simulate`'s trace numbers them.
 BEHAVIOURS = (lane_leads, crossing_yields, merge_order, traffic_lights,
-              stop_signs)
+              stop_signs, holds)
 
 
 def free_road(state: StepState) -> np.ndarray:
   """IDM's free-road acceleration `[N]`."""
   p = state.params
-  return p.accel * (1 - (state.v / np.maximum(state.desired_speed,
+  free = p.accel * (1 - (state.v / np.maximum(state.desired_speed,
                                               MIN_DESIRED_SPEED))**4)
+  return np.maximum(free, -np.maximum(p.decel, FREE_ROAD_MIN_BRAKE))
 
 
 def idm_interaction(state: StepState, free: np.ndarray,
@@ -441,3 +465,10 @@ def apply_brakes_and_limits(plan: RolloutPlan, state: StepState, acc,
   acc = np.clip(acc, -max_brake,
                 np.where(plan.pedestrian, PEDESTRIAN_MAX_ACCEL, max_accel))
   return np.where(plan.frozen | ~state.active, 0.0, acc)
+
+
+def limit_jerk(plan: RolloutPlan, realised, acc, dt: float) -> np.ndarray:
+  """Comfort: the acceleration rises from the last realised one (0 for a
+  car at rest, whatever IDM asked) at most `plan.max_jerk`; it may fall at
+  once, so a brake for safety is never late."""
+  return np.minimum(acc, realised + plan.max_jerk * dt)

@@ -202,6 +202,12 @@ class Agent:
   yaw: float = 0.0
   frozen: bool = False
   brake: tuple | None = None  # (step, decel, v_target)
+  # Comfort: the acceleration rises at most this fast (m/s^3); braking
+  # onsets are never delayed.
+  max_jerk: float = np.inf
+  # A virtual stop line: (arc length on the route, first step, step until
+  # which it holds), e.g. waiting behind an obstacle for oncoming traffic.
+  hold: tuple | None = None
   switch: dict | None = None
   lane_change: dict | None = None  # {'step', 'target': Route, 'length'}
   role: str = 'background'
@@ -324,7 +330,11 @@ def _plan(agents, road_map, moving, num_steps) -> behaviours.RolloutPlan:
                                             lane_index)
   ranges = [a.route.lane_ranges() for a in ag]
   lights, stop_signs = _stop_lines(lanes, ranges)
-  flat = (gs + np.arange(n)[:, None] * 1e6).ravel()
+  # Sorted for one binary search over all rows: row r's points offset by
+  # r * 1e6, its padding just below row r + 1's (inf padding would break
+  # the order, and the search with it).
+  flat = (np.where(np.isfinite(gs), gs, behaviours.ROW_STRIDE - 1.0) +
+          np.arange(n)[:, None] * behaviours.ROW_STRIDE).ravel()
   return behaviours.RolloutPlan(
       length=np.array([a.length for a in ag]),
       route_length=np.array([a.route.length for a in ag]),
@@ -333,8 +343,12 @@ def _plan(agents, road_map, moving, num_steps) -> behaviours.RolloutPlan:
       brake_step=np.array([a.brake[0] if a.brake else _BIG for a in ag]),
       brake_decel=np.array([a.brake[1] if a.brake else 0.0 for a in ag]),
       brake_target=np.array([a.brake[2] if a.brake else 0.0 for a in ag]),
+      max_jerk=np.array([a.max_jerk for a in ag], np.float64),
+      hold_s=np.array([a.hold[0] if a.hold else np.inf for a in ag]),
+      hold_from=np.array([a.hold[1] if a.hold else -1 for a in ag]),
+      hold_until=np.array([a.hold[2] if a.hold else -1 for a in ag]),
       lane_offset=off, lane_covered=np.isfinite(off), lane_lo=lo, lane_hi=hi, changed_into=changed_into,
-      route_s=gs, flat_route_s=np.where(np.isfinite(flat), flat, np.inf),
+      route_s=gs, flat_route_s=flat,
       lane1=l1, lane1_s=l1s, lane2=l2, lane2_s=l2s, speed_limit=vlim,
       num_lanes=num_lanes, conflicts=_conflict_pairs(road_map, ranges),
       lights=lights,
@@ -368,6 +382,7 @@ def simulate(agents, road_map, num_steps: int, trace: int | None = None,
   v = np.array([a.v0 for a in ag], np.float64)
   released = np.zeros(len(plan.stop_signs.agent), bool)
   n = len(moving)
+  realised = np.zeros(n)
   s_hist = np.zeros((num_steps, n))
   v_hist = np.zeros((num_steps, n))
   for t in range(num_steps):
@@ -397,7 +412,10 @@ def simulate(agents, road_map, num_steps: int, trace: int | None = None,
                           float(lead_acc[k]), int(constraints.other[k])))
     acc = behaviours.apply_brakes_and_limits(plan, state, acc, MAX_ACCEL,
                                              MAX_BRAKE)
+    acc = behaviours.limit_jerk(plan, realised, acc, DT)
     v_next = np.maximum(v + acc * DT, 0.0)
+    # A car that has come to rest starts from zero acceleration.
+    realised = np.where(v_next > 0.0, (v_next - v) / DT, 0.0)
     s = s + (v + v_next) / 2 * DT
     v = v_next
   out_s = np.zeros((num_steps, len(agents)))

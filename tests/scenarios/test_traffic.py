@@ -138,3 +138,84 @@ def test_a_new_behaviour_is_a_new_function():
   assert walled.v[-1, 0] < 0.05
   # The follower now queues behind agent 0 without touching it.
   assert (walled.s[:, 0] - walled.s[:, 1]).min() > 4.5
+
+
+def test_a_hold_keeps_an_agent_behind_its_line_for_its_steps_only():
+  lane = lane_graph.Lane(1, _straight(0.0))
+  road_map = _map([lane])
+  route = traffic.route_from_lanes(road_map.lanes, [1])
+  line, start, until = 60.0, 20, 120
+  out = traffic.simulate([_agent(route, 10.0, 8.0, 10.0,
+                                 hold=(line, start, until))], road_map, 200)
+  front = out.s[:, 0] + 4.5 / 2
+  free = traffic.simulate([_agent(route, 10.0, 8.0, 10.0)], road_map, 200)
+  # Before its first step the hold does not act at all ...
+  np.testing.assert_array_equal(out.s[:start], free.s[:start])
+  # ... then the agent stops behind the line and waits ...
+  assert front[:until].max() < line
+  assert out.v[until - 10:until, 0].max() < 0.05
+  # ... and drives on once it is over.
+  assert front[-1] > line + 20.0
+
+
+def test_comfort_limits_how_fast_acceleration_rises_but_never_braking():
+  lane = lane_graph.Lane(1, _straight(0.0, length=400.0))
+  road_map = _map([lane])
+  route = traffic.route_from_lanes(road_map.lanes, [1])
+  jerk = 1.5
+  comfort = traffic.simulate([_agent(route, 10.0, 0.0, 12.0, accel=2.0,
+                                     max_jerk=jerk)], road_map, 100)
+  plain = traffic.simulate([_agent(route, 10.0, 0.0, 12.0, accel=2.0)],
+                           road_map, 100)
+  accel = np.diff(comfort.v[:, 0]) / traffic.DT
+  # From rest the acceleration ramps up from zero ...
+  assert 0.0 < accel[0] <= jerk * traffic.DT + 1e-9
+  assert (np.diff(accel) / traffic.DT).max() <= jerk + 1e-6
+  # ... where IDM alone jumps to its full acceleration at once.
+  assert np.diff(plain.v[:, 0])[0] / traffic.DT > 1.9
+  # A car behind a stopped one still brakes at once.
+  stopped = [_agent(route, 10.0, 12.0, 12.0, max_jerk=jerk),
+             _agent(route, 60.0, 0.0, 0.0, frozen=True)]
+  out = traffic.simulate(stopped, road_map, 150)
+  assert (out.s[:, 1] - out.s[:, 0] - 4.5).min() > 0.5
+
+
+def test_slowing_to_a_lower_desired_speed_is_comfortable():
+  lane = lane_graph.Lane(1, _straight(0.0, length=400.0))
+  road_map = _map([lane])
+  route = traffic.route_from_lanes(road_map.lanes, [1])
+  agent = _agent(route, 10.0, 12.0, 12.0, decel=1.5,
+                 switch={'step': 10, 'v_desired': 4.0})
+  out = traffic.simulate([agent], road_map, 120)
+  accel = np.diff(out.v[:, 0]) / traffic.DT
+  # IDM's free-road term alone would brake at ~80 x accel here.
+  assert accel.min() >= -behaviours.FREE_ROAD_MIN_BRAKE - 1e-9
+  assert abs(out.v[-1, 0] - 4.0) < 0.3
+
+
+def test_every_agent_finds_its_own_route_point_whatever_the_lengths():
+  """One binary search over all rows: rows padded to the longest route must
+  stay sorted (an unsorted padding once sent some agents to wrong points)."""
+  rng = np.random.default_rng(0)
+  lengths = rng.uniform(10.0, 400.0, 60)
+  lanes, agents_lanes = [], []
+  for k, length in enumerate(lengths):
+    # Two lanes in a row: the agent stands in the second.
+    first = lane_graph.Lane(2 * k + 1, _straight(4.0 * k, length=20.0),
+                            successors=[2 * k + 2])
+    second = lane_graph.Lane(2 * k + 2, _straight(
+        0.0, length=float(length), start=(20.0, 4.0 * k)))
+    lanes += [first, second]
+    agents_lanes.append([first.id, second.id])
+  road_map = _map(lanes)
+  agents = [_agent(traffic.route_from_lanes(road_map.lanes, ids), 0.0, 0.0,
+                   10.0) for ids in agents_lanes]
+  plan = traffic._plan(agents, road_map, list(range(len(agents))), 10)
+  params = behaviours.Params.of(agents)
+  s = 20.5 + rng.uniform(0.0, 1.0, len(agents)) * (lengths - 1.0)
+  state = behaviours.step_state(plan, params, 0, s, np.zeros(len(s)),
+                                np.zeros(0, bool))
+  lane_index = {lid: k for k, lid in enumerate(sorted(road_map.lanes))}
+  np.testing.assert_array_equal(state.lane_a,
+                                [lane_index[ids[1]] for ids in agents_lanes])
+  np.testing.assert_allclose(state.sa, s - 20.0, atol=0.05)
