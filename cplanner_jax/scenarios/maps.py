@@ -218,14 +218,20 @@ class Corridor:
   lane_width: float
 
 
+# A mid-block crosswalk's width along the road (m).
+CROSSWALK_WIDTH = 4.0
+
+
 def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
                  lane_width=3.6, median_width=0.0, uturn=False, merge=False,
-                 parking=(False, False), speed_limit=13.0):
+                 parking=(False, False), speed_limit=13.0, crosswalk=None):
   """A multi-lane road. See the module docstring.
 
   Returns a `RoadMap` whose `info` has 'corridor' (a `Corridor`) and, with
   `uturn`, 'uturn' (connector lane id, station) and, with `merge`, 'merge'
-  (drop lane id, station range).
+  (drop lane id, station range), and with `crosswalk` (a fraction of the
+  length) a mid-block crosswalk there, 'crosswalk' (station, walkway ids
+  from the right kerb and from the left one).
   """
   ids = _Ids()
   ref = _reference_line(rng, length, curved)
@@ -363,11 +369,33 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
     sign = -1 if side == 0 else 1
     lines.append((MapType.ROAD_LINE_SOLID_SINGLE_WHITE,
                   polyline.offset(ref, lanes_off + sign * w / 2)))
+  crosswalks = []
+  if crosswalk is not None:
+    i_c = int(num * crosswalk)
+    head = polyline.headings(ref)[i_c]
+    u = np.array([np.cos(head), np.sin(head)])
+    n = np.array([-u[1], u[0]])
+    lo, hi = right_edge[i_c], left_edge[i_c]
+    half = CROSSWALK_WIDTH / 2
+    centre = ref[i_c]
+    crosswalks.append(np.array([centre - half * u + lo * n,
+                                centre + half * u + lo * n,
+                                centre + half * u + hi * n,
+                                centre - half * u + hi * n]))
+    # Walkways from kerb to kerb, a pace beyond each (unsignalled: walkers
+    # have right of way once on it, as at a zebra crossing).
+    line = polyline.resample(np.stack([centre + (lo - 1.0) * n,
+                                       centre + (hi + 1.0) * n]), _SPACING)
+    walks = tuple(add_lane(xy, kind='walk', priority=3, in_map=False)
+                  for xy in (line, line[::-1].copy()))
+    for wid in walks:
+      lanes[wid].speed_limit = 1.4
+    info['crosswalk'] = {'station': i_c, 'walk': walks}
   info['corridor'] = Corridor(ref, fwd, bwd, fwd_offset, bwd_offset, w)
   info['edges_offsets'] = (right_edge, left_edge)
   info['parking'] = [(parking[0], right_edge + 1.3), (parking[1],
                                                       left_edge - 1.3)]
-  return RoadMap(lanes=lanes, lines=lines, edges=edges, crosswalks=[],
+  return RoadMap(lanes=lanes, lines=lines, edges=edges, crosswalks=crosswalks,
                  stop_signs=[], lights=[], area=area, info=info)
 
 
@@ -393,14 +421,15 @@ def _signal_plan(rng, num_steps, arms):
 def intersection_map(rng, *, arms=(0, 1, 2, 3), signalled=True,
                      lane_width=3.5, num_steps=121, arm_length=None,
                      speed_limit=12.0, left_lanes=None, n_in=None, n_out=None,
-                     parking=None, signal_plan=None):
+                     parking=None, signal_plan=None, stop_arms=None):
   """A 4-way (or T, with three `arms`) junction centred at the origin.
 
   Arm k points along angle k * 90 degrees. Vehicles drive on the right:
   inbound lanes lie left of the arm's outward direction. With `signalled`,
   every inbound lane has a light with a two-phase plan (arms 0/2 vs 1/3,
   permitted left turns); otherwise all-way stop signs (4-way) or a stop on
-  the stem (T: the arm opposite the missing one).
+  the stem (T: the arm opposite the missing one), or stop signs on
+  `stop_arms` only (a two-way stop: the other arms have right of way).
   """
   ids = _Ids()
   w = lane_width
@@ -530,7 +559,9 @@ def intersection_map(rng, *, arms=(0, 1, 2, 3), signalled=True,
       else:
         xy = polyline.bezier(p0, d0, p1, d1)
       prio = {'straight': 2, 'right': 2, 'left': 1}[turn]
-      if stem is not None:
+      if stop_arms is not None and not signalled:
+        prio = 0 if k in stop_arms else prio
+      elif stem is not None:
         prio = 0 if k == stem else prio
       elif not signalled:
         prio = 1
@@ -557,7 +588,9 @@ def intersection_map(rng, *, arms=(0, 1, 2, 3), signalled=True,
                                    other.copy()))
   else:
     for k in arms:
-      if stem is not None and k != stem:
+      if stop_arms is not None and k not in stop_arms:
+        continue
+      if stop_arms is None and stem is not None and k != stem:
         continue
       u, n = frame(k)
       for lane_id in inbound[k]:

@@ -18,6 +18,8 @@ def _maps():
       'merge': maps.corridor_map(rng, n_fwd=2, n_bwd=0, merge=True),
       'four_way_signal': maps.intersection_map(rng),
       't_stop': maps.intersection_map(rng, arms=(0, 2, 3), signalled=False),
+      'mid_block_crosswalk': maps.corridor_map(rng, n_fwd=2, n_bwd=1,
+                                               crosswalk=0.5),
   }
 
 
@@ -138,3 +140,20 @@ def test_conflicts_found_between_crossing_connectors():
   # Parallel corridor lanes never conflict.
   corridor = maps.finalize(MAPS['straight'])
   assert corridor.conflicts == []
+
+
+def test_mid_block_crosswalk_spans_the_road_and_crosses_every_lane():
+  road_map = maps.finalize(MAPS['mid_block_crosswalk'])
+  (polygon,) = road_map.crosswalks
+  assert polygon.shape == (4, 2)
+  walks = road_map.info['crosswalk']['walk']
+  corridor = road_map.info['corridor']
+  lanes = [l for segs in corridor.fwd + corridor.bwd for _, _, l in segs]
+  for walk in walks:
+    assert road_map.lanes[walk].kind == 'walk'
+    crossed = {c.lane_b for c in road_map.conflicts if c.lane_a == walk and
+               c.kind == lane_graph.CROSS}
+    assert set(lanes) <= crossed
+  # The walkway runs kerb to kerb: both ends lie off the drivable area.
+  for end in road_map.lanes[walks[0]].xy[[0, -1]]:
+    assert not road_map.area.contains(shapely.geometry.Point(end))
