@@ -14,7 +14,7 @@ import ml_collections
 def get_config() -> ml_collections.ConfigDict:
   config = ml_collections.ConfigDict()
   # Bump when generated data changes for the same arguments.
-  config.version = '1.2.0'
+  config.version = '2.0.0'
   # Family mix (relative weights; turns and interactions over-represented
   # compared with real logs because they are the hard cases).
   config.family_weights = ml_collections.ConfigDict({
@@ -26,6 +26,9 @@ def get_config() -> ml_collections.ConfigDict:
       'merge': 1.0,
       'pass_stopped': 1.0,
       'cruise': 1.5,
+      'stop_sign': 1.5,
+      'parked_street': 1.0,
+      'crosswalk': 1.0,
   })
   # Default split sizes (scenarios) for `make`-style full generation.
   config.split_sizes = ml_collections.ConfigDict({

@@ -26,7 +26,8 @@ NUM_STEPS = WARMUP_STEPS + NUM_FRAMES
 CURRENT_STEP = WARMUP_STEPS + CURRENT_TIME_INDEX
 
 FAMILIES = ('unprotected_left', 'right_turn', 'u_turn', 'lead_brake',
-            'cut_in', 'merge', 'pass_stopped', 'cruise')
+            'cut_in', 'merge', 'pass_stopped', 'cruise', 'stop_sign',
+            'parked_street', 'crosswalk')
 
 # The expert's alternative decisions per family.
 MODES = {
@@ -38,6 +39,9 @@ MODES = {
     'merge': ('ahead', 'behind'),
     'pass_stopped': ('pass', 'wait'),
     'cruise': ('slow', 'fast'),
+    'stop_sign': ('go', 'yield'),
+    'parked_street': ('creep', 'wait'),
+    'crosswalk': ('go', 'yield'),
 }
 # Gap-acceptance times of the two yield/go decisions (s).
 _T_GAP = {'go': 1.2, 'yield': 6.0, 'ahead': 1.0, 'behind': 5.0}
@@ -66,9 +70,19 @@ def _corridor_route(road_map, segs):
   return traffic.route_from_lanes(road_map.lanes, _seq(segs))
 
 
+# Corridor speed limits (m/s): residential streets or arterials.
+RESIDENTIAL_SHARE = 0.4
+RESIDENTIAL_SPEED = (7.0, 11.0)
+ARTERIAL_SPEED = (11.0, 19.0)
+
+
 def _corridor_common(rng, *, n_fwd_range=(2, 4), merge=False, uturn=False,
-                     median=None, curved=None, n_bwd=None, parking=None):
-  speed = float(rng.uniform(10.0, 19.0))
+                     median=None, curved=None, n_bwd=None, parking=None,
+                     lane_width=(3.4, 3.8), speed=None, crosswalk=False):
+  residential = bool(rng.random() < RESIDENTIAL_SHARE)
+  drawn = float(rng.uniform(*(RESIDENTIAL_SPEED if residential else
+                              ARTERIAL_SPEED)))
+  speed = drawn if speed is None else float(speed)
   curved = bool(rng.random() < 0.5) if curved is None else curved
   n_fwd = int(rng.integers(n_fwd_range[0], n_fwd_range[1] + 1))
   n_bwd = (int(rng.choice(4, p=[0.1, 0.3, 0.4, 0.2])) if n_bwd is None
@@ -80,9 +94,10 @@ def _corridor_common(rng, *, n_fwd_range=(2, 4), merge=False, uturn=False,
     parking = (bool(rng.random() < 0.8), bool(rng.random() < 0.7) and n_bwd > 0)
   road_map = maps.corridor_map(
       rng, length=float(rng.uniform(420.0, 520.0)), curved=curved,
-      n_fwd=n_fwd, n_bwd=n_bwd, lane_width=float(rng.uniform(3.4, 3.8)),
+      n_fwd=n_fwd, n_bwd=n_bwd, lane_width=float(rng.uniform(*lane_width)),
       median_width=median_w, uturn=uturn, merge=merge, parking=parking,
-      speed_limit=speed)
+      speed_limit=speed,
+      crosswalk=float(rng.uniform(0.45, 0.6)) if crosswalk else None)
   return road_map, speed
 
 
@@ -133,9 +148,21 @@ def _register(occ, route, s, agent, back=0.0, front=0.0):
           back, front)
 
 
+# The SDC drives like a comfortable human (WOMD's SDC: peak |accel| ~0.7
+# m/s^2, 0.5 s smoothed): gentle IDM acceleration and comfortable
+# deceleration, and an acceleration that rises at most this fast (m/s^3).
+# Braking for safety is never limited, so lead_brake still brakes hard.
+SDC_ACCEL = (0.5, 1.0)
+SDC_DECEL = (1.2, 1.8)
+SDC_MAX_JERK = (1.0, 2.0)
+
+
 def _sdc(rng, route, s0, v0, v_desired, **kw):
+  comfort = dict(accel=float(rng.uniform(*SDC_ACCEL)),
+                 decel=float(rng.uniform(*SDC_DECEL)),
+                 max_jerk=float(rng.uniform(*SDC_MAX_JERK)))
   agent = agents_lib.vehicle(rng, route, s0, v0, v_desired, kind='vehicle',
-                             role='sdc', **kw)
+                             role='sdc', **{**comfort, **kw})
   # The SDC is a passenger car.
   agent.length = float(rng.uniform(4.6, 5.0))
   agent.width = float(rng.uniform(1.9, 2.05))
@@ -348,6 +375,160 @@ def u_turn(rng, mode):
   return Scene(road_map, agents, interest)
 
 
+def crosswalk(rng, mode):
+  """A mid-block zebra crossing: pedestrians step onto it just after the
+  SDC would reach it; `go` passes first, `yield` stops and lets them
+  cross."""
+  road_map, speed = _corridor_common(rng, n_fwd_range=(1, 2), median=False,
+                                     crosswalk=True)
+  maps.finalize(road_map)
+  agents, occ = [], agents_lib.Occupancy()
+  corridor = road_map.info['corridor']
+  info = road_map.info['crosswalk']
+  lane_index = int(rng.integers(len(corridor.fwd)))
+  segs = corridor.fwd[lane_index]
+  route = _corridor_route(road_map, segs)
+  station_s = _lane_s_at(road_map, segs, info['station'])
+  v0 = float(speed * rng.uniform(0.75, 1.0))
+  # The SDC reaches the crossing 2-4 s after the current frame.
+  s0 = max(station_s - v0 * (3.0 + float(rng.uniform(2.0, 4.0))), 10.0)
+  # Until its decision the SDC does not slow for walkers still on the kerb
+  # (a short gap acceptance), so the key walkers' timing holds.
+  sdc = _sdc(rng, route, s0, v0, speed,
+             switch={'step': CURRENT_STEP, 't_gap': _T_GAP[mode]}, t_gap=0.5)
+  agents.append(sdc)
+  # Nothing ahead of the SDC in its lane hides the decision.
+  _register(occ, route, s0, sdc, back=12.0, front=station_s - s0 + 30.0)
+  walk = info['walk'][0]
+  peds = [agents_lib.pedestrian(rng, agents_lib.walk_route(
+      road_map, walk, before=float(rng.uniform(0.5, 2.0))),
+                                float(rng.uniform(0.0, 1.0)))
+          for _ in range(int(rng.integers(1, 3)))]
+  agents.extend(peds)
+  _corridor_background(rng, road_map, agents, occ, speed,
+                       density=float(rng.uniform(3.0, 7.0)))
+  # No car parks on the crossing or just before it.
+  centre = corridor.ref[info['station']]
+  agents[:] = [a for a in agents if a.role != 'parked' or a.kind ==
+               'pedestrian' or np.linalg.norm(a.xy - centre) > 9.0]
+  interest = [i for i, a in enumerate(agents) if any(a is p for p in peds)]
+  conn = int(route.lane1[np.searchsorted(route.s, station_s)])
+  # The SDC's arrival is timed without the key walkers (left on their
+  # short run-ups they would hold it at the crossing).
+  unhindered = _neutral_rollout(road_map, [a for i, a in enumerate(agents)
+                                           if i not in interest])
+  _time_key_pedestrians(rng, road_map, agents, conn, walk, interest,
+                        unhindered)
+  return Scene(road_map, agents, interest)
+
+
+# A parked-car street: the double-parked van's protrusion into the SDC's
+# lane (m) and the SDC's clearance as it squeezes past (m).
+VAN_PROTRUSION = (0.7, 1.1)
+SQUEEZE_CLEARANCE = (0.35, 0.5)
+# The nudge around the van ramps over this length (m) each side.
+NUDGE_RAMP = 15.0
+
+
+def _nudged(route: traffic.Route, s_from: float, s_to: float,
+            offset: float) -> traffic.Route:
+  """`route` shifted `offset` m to its left over [s_from, s_to], with
+  smoothstep ramps of `NUDGE_RAMP` either side; lane membership is kept
+  (the SDC stays in its lane, the nudge only leans past an obstacle)."""
+  up = maps._smoothstep((route.s - (s_from - NUDGE_RAMP)) / NUDGE_RAMP)
+  down = maps._smoothstep(((s_to + NUDGE_RAMP) - route.s) / NUDGE_RAMP)
+  lateral = offset * np.minimum(up, down)
+  normal = np.stack([-np.sin(route.heading), np.cos(route.heading)], -1)
+  return traffic.Route(route.xy + lateral[:, None] * normal, route.lane1,
+                       route.lane1_s, route.lane2, route.lane2_s)
+
+
+def parked_street(rng, mode):
+  """A narrow two-way street lined with parked cars: a double-parked van
+  juts into the SDC's lane, an oncoming car arrives as the SDC reaches it.
+  `creep` squeezes past slowly beside the oncoming car, `wait` stops behind
+  the van until it has passed."""
+  road_map, speed = _corridor_common(
+      rng, n_fwd_range=(1, 1), n_bwd=1, median=False, parking=(True, True),
+      lane_width=(3.3, 3.6), speed=float(rng.uniform(7.0, 10.0)))
+  agents, occ = [], agents_lib.Occupancy()
+  corridor = road_map.info['corridor']
+  w = corridor.lane_width
+  route = _corridor_route(road_map, corridor.fwd[0])
+  v0 = float(speed * rng.uniform(0.7, 1.0))
+  s0 = float(rng.uniform(35.0, 60.0))
+  # The SDC reaches the van 3-5 s after the current frame.
+  van_length = float(rng.uniform(5.5, 6.8))
+  van_width = float(rng.uniform(2.0, 2.2))
+  van_s = s0 + v0 * (3.0 + float(rng.uniform(3.0, 5.0))) + van_length / 2
+  sdc = _sdc(rng, route, s0, v0, speed)
+  protrusion = float(rng.uniform(*VAN_PROTRUSION))
+  nudge = max(protrusion - (w - sdc.width) / 2 +
+              float(rng.uniform(*SQUEEZE_CLEARANCE)), 0.0)
+  van_from, van_to = van_s - van_length / 2 - 2.0, van_s + van_length / 2 + 1.0
+  sdc.route = _nudged(route, van_from, van_to, nudge)
+  agents.append(sdc)
+  _register(occ, route, s0, sdc, back=12.0, front=van_s - s0 + 20.0)
+  xy, head = route.at(van_s)
+  normal = np.array([-np.sin(head), np.cos(head)])
+  lateral = -(w / 2) + protrusion - van_width / 2
+  van = traffic.Agent(kind='vehicle', length=van_length, width=van_width,
+                      height=float(rng.uniform(2.3, 2.8)),
+                      xy=xy + lateral * normal, yaw=float(head),
+                      role='double_parked')
+  oncoming = _corridor_route(road_map, corridor.bwd[0])
+  _corridor_background(rng, road_map, agents, occ, speed,
+                       density=float(rng.uniform(2.0, 5.0)))
+  # The parked row gives way to the van.
+  agents[:] = [a for a in agents if a.role != 'parked' or a.kind ==
+               'pedestrian' or np.linalg.norm(a.xy - van.xy) > van_length]
+  agents.append(van)
+  key = None
+  # The oncoming lane is clear around the squeeze but for the key car,
+  # which reaches the van within 1.5 s of the SDC (mode-neutral timing).
+  first = _neutral_rollout(road_map, agents)
+  reached = np.nonzero(first.s[:, 0] + sdc.length / 2 >= van_from)[0]
+  if not len(reached):
+    return Scene(road_map, agents, [len(agents) - 1])
+  t_sdc = reached[0] * traffic.DT
+  ts, _ = polyline.project(xy[None], oncoming.xy, oncoming.s)
+  van_on = float(ts[0])
+  # A creeping pass takes up to ~15 s: the window covers it.
+  window = slice(max(reached[0] - 40, 0), reached[0] + 200)
+  oncoming_lanes = set(oncoming.lane_ranges())
+  keep = []
+  for i, a in enumerate(agents):
+    if (a.role == 'background' and a.route is not None and
+        a.kind != 'pedestrian' and
+        oncoming_lanes & set(a.route.lane_ranges())):
+      pos, _ = polyline.project(a.route.at(first.s[window, i])[0],
+                                oncoming.xy, oncoming.s)
+      if (np.abs(pos - van_on) < 30.0).any():
+        continue
+    keep.append(a)
+  agents[:] = keep
+  v_key = float(speed * rng.uniform(0.8, 1.0))
+  delta = float(rng.uniform(-0.5, 1.5))
+  key_s = van_on - v_key * (t_sdc + delta)
+  if key_s > 2.0:
+    key = agents_lib.vehicle(rng, oncoming, key_s, v_key, v_key, role='key')
+    # A passenger car: the squeeze leaves room for one, not for a truck.
+    key.length = float(min(key.length, 5.2))
+    key.width = float(min(key.width, 2.0))
+    agents.append(key)
+    if mode == 'wait':
+      # Waits before the nudge until the key car's rear is past the van,
+      # and 2 s more.
+      passed = (van_on + van_length / 2 - key_s + key.length / 2) / v_key
+      sdc.hold = (van_from - NUDGE_RAMP, CURRENT_STEP,
+                  int(round((passed + 2.0) / traffic.DT)))
+  if mode == 'creep':
+    sdc.switch = {'step': CURRENT_STEP,
+                  'v_desired': float(rng.uniform(2.5, 4.0))}
+  interest = [i for i, a in enumerate(agents) if a is van or a is key]
+  return Scene(road_map, agents, interest)
+
+
 # ----------------------------------------------------------------------------
 # Intersection families.
 
@@ -447,6 +628,40 @@ def right_turn(rng, mode):
                         key_turn='straight')
 
 
+# Stop-sign junctions: the share of SDCs that start stopped at the line,
+# waiting through the history (the log's SDC is stopped at frame 10 in ~1
+# of 5 real scenes), and the step range until which they wait.
+STOP_SIGN_WAITING = 0.5
+STOP_SIGN_WAIT_UNTIL = (CURRENT_STEP - 5, CURRENT_STEP + 10)
+
+
+def stop_sign(rng, mode):
+  """A two-way stop: the SDC (straight or left) stops at its sign, then
+  must find its turn in the cross traffic, which has right of way; a cross
+  car arrives just after the SDC could go: `go` before it, or `yield` and
+  follow it. (At an all-way stop every car halts, so arrival order, not a
+  gap, decides, and the key car's timing would not.)"""
+  arms = (0, 1, 2, 3)
+  road_map = maps.intersection_map(
+      rng, arms=arms, signalled=False, num_steps=NUM_STEPS,
+      speed_limit=float(rng.uniform(8.0, 12.0)), stop_arms=(0, 2))
+  turn = str(rng.choice(['straight', 'left']))
+  key_arm = int(rng.choice([1, 3]))
+  if rng.random() < STOP_SIGN_WAITING:
+    # Front at rest just before the line (half an SDC, the line margin).
+    start = (0.0, 2.5 + 1.0 + float(rng.uniform(0.2, 0.8)),
+             int(rng.integers(*STOP_SIGN_WAIT_UNTIL)))
+  else:
+    v0 = float(rng.uniform(3.0, 8.0))
+    start = (v0, v0 * float(rng.uniform(1.2, 2.0)) +
+             float(rng.uniform(3.0, 6.0)), None)
+  # Every arm stops: the stream is kept clear for as long as the SDC's stop
+  # and turn take, so the key car is whom it takes turns with.
+  return _junction_turn(rng, road_map, mode, arm=0, turn=turn,
+                        key_arm=key_arm, key_turn='straight', start=start,
+                        clear_steps=90)
+
+
 def _connector(road_map, arm, turn, lane=None):
   for (k, t, src), cid in road_map.info['connectors'].items():
     if k == arm and t == turn and (lane is None or src == lane):
@@ -454,7 +669,12 @@ def _connector(road_map, arm, turn, lane=None):
   raise KeyError((arm, turn))
 
 
-def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn):
+def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
+                   start=None, clear_steps=60):
+  """`start`: the SDC's (speed, distance to its stop line, step until
+  which it waits at the line or None), instead of the default approach.
+  `clear_steps`: how long after the current frame the SDC's conflict zones
+  are kept clear of background streams."""
   maps.finalize(road_map)
   info = road_map.info
   lanes = road_map.lanes
@@ -462,20 +682,27 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn):
   src, conn = _connector(road_map, arm, turn)
   dst = lanes[conn].successors[0]
   route = traffic.route_from_lanes(lanes, [src, conn, dst])
-  v0 = float(rng.uniform(5.0, 9.0))
-  # At the current frame (3 s in) the SDC is ~1-3 s from its stop line
-  # (green), or has about come to rest at its stop sign.
-  d_stop = (v0 * 3.0 + float(rng.uniform(4.0, 16.0)) if info['signalled']
-            else v0 * 1.5 + float(rng.uniform(6.0, 12.0)))
+  if start is None:
+    v0 = float(rng.uniform(5.0, 9.0))
+    # At the current frame (3 s in) the SDC is ~1-3 s from its stop line
+    # (green), or has about come to rest at its stop sign.
+    d_stop = (v0 * 3.0 + float(rng.uniform(4.0, 16.0)) if info['signalled']
+              else v0 * 1.5 + float(rng.uniform(6.0, 12.0)))
+    wait_until = None
+  else:
+    v0, d_stop, wait_until = start
   s0 = lanes[src].length - d_stop
   speed = float(lanes[src].speed_limit)
   sdc = _sdc(rng, route, s0, v0, speed,
              switch={'step': CURRENT_STEP, 't_gap': _T_GAP[mode]}, t_gap=3.0)
+  if wait_until is not None:
+    sdc.hold = (lanes[src].length, 0, wait_until)
   agents.append(sdc)
   _register(occ, route, s0, sdc, back=8.0, front=d_stop)
   interest = []
   # Pedestrians about to cross the SDC's exit arm.
-  exit_arm = {'left': (arm + 3) % 4, 'right': (arm + 1) % 4}[turn]
+  exit_arm = {'left': (arm + 3) % 4, 'right': (arm + 1) % 4,
+              'straight': (arm + 2) % 4}[turn]
   if info['signalled']:
     walks = info['walk'][exit_arm]
     # The key pedestrians walk from the kerb by the SDC's exit lane (walk 0
@@ -496,7 +723,7 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn):
   _intersection_background(rng, road_map, agents, occ, speed,
                            density=float(rng.uniform(3.0, 8.0)),
                            quiet_walks=quiet)
-  neutral = _clear_conflict_stream(road_map, agents, [conn], 60)
+  neutral = _clear_conflict_stream(road_map, agents, [conn], clear_steps)
   if info['signalled']:
     neutral = _time_key_pedestrians(rng, road_map, agents, conn, key_walk,
                                     interest[:], neutral)
@@ -672,6 +899,9 @@ BUILDERS = {
     'merge': merge,
     'pass_stopped': pass_stopped,
     'cruise': cruise,
+    'stop_sign': stop_sign,
+    'parked_street': parked_street,
+    'crosswalk': crosswalk,
 }
 
 

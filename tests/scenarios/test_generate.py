@@ -152,9 +152,11 @@ def test_modes_share_history_and_differ_in_future(family):
   # binding constraint; measured over 20 other seeds: unprotected_left 85 %,
   # right_turn 45 % (its stop-controlled T variant rarely), u_turn 45 %,
   # merge 60 %, pass_stopped 80 % (blocked neighbour lane), lead_brake,
-  # cut_in and cruise 95-100 %.
+  # cut_in and cruise 95-100 %. Suite 2.0: stop_sign 9 of seeds 0-11 (its
+  # SDC also takes turns with the background cross traffic), parked_street
+  # and crosswalk 8 of 8.
   minimum = {'right_turn': 2, 'u_turn': 2, 'merge': 2, 'pass_stopped': 3,
-             'unprotected_left': 4}.get(family, 5)
+             'unprotected_left': 4, 'stop_sign': 4}.get(family, 5)
   assert separated >= minimum, (family, separated)
 
 
