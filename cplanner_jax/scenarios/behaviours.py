@@ -145,6 +145,7 @@ class RolloutPlan:
   hold_s: np.ndarray  # [N] a held virtual stop line (inf: none)
   hold_from: np.ndarray  # [N] the steps it holds in: [from, until)
   hold_until: np.ndarray  # [N]
+  seen_from: np.ndarray  # [N] the first step car following sees it
   lane_offset: np.ndarray  # [N, K+1]: lane_s = route_s - offset (nan: off)
   lane_covered: np.ndarray  # [N, K+1]: the offset is finite
   lane_lo: np.ndarray  # [N, K+1]: route arc length range on that lane
@@ -259,7 +260,8 @@ def lane_leads(plan: RolloutPlan, state: StepState) -> Constraints:
     started = ~plan.changed_into[ii, lj] | (si >= lo_ij)
     ok = ((((pos >= lo_ij - LANE_RANGE_MARGIN) &
             (pos <= plan.lane_hi[ii, lj] + LANE_RANGE_MARGIN)) | own) &
-          started & (pos > si) & (pos - si < LEAD_LOOKAHEAD) & (ii != jj))
+          started & (pos > si) & (pos - si < LEAD_LOOKAHEAD) & (ii != jj) &
+          (plan.seen_from[jj] <= state.t))
     ii, jj = ii[ok], jj[ok]
     gap = pos[ok] - si[ok] - (plan.length[ii] + plan.length[jj]) / 2
     if not len(gap):

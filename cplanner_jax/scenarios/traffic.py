@@ -208,6 +208,9 @@ class Agent:
   # A virtual stop line: (arc length on the route, first step, step until
   # which it holds), e.g. waiting behind an obstacle for oncoming traffic.
   hold: tuple | None = None
+  # Car following sees this agent from this step on (a stalled car that a
+  # driver notices late, and then brakes hard for).
+  seen_from: int = 0
   switch: dict | None = None
   lane_change: dict | None = None  # {'step', 'target': Route, 'length'}
   role: str = 'background'
@@ -347,7 +350,9 @@ def _plan(agents, road_map, moving, num_steps) -> behaviours.RolloutPlan:
       hold_s=np.array([a.hold[0] if a.hold else np.inf for a in ag]),
       hold_from=np.array([a.hold[1] if a.hold else -1 for a in ag]),
       hold_until=np.array([a.hold[2] if a.hold else -1 for a in ag]),
-      lane_offset=off, lane_covered=np.isfinite(off), lane_lo=lo, lane_hi=hi, changed_into=changed_into,
+      seen_from=np.array([a.seen_from for a in ag]),
+      lane_offset=off, lane_covered=np.isfinite(off), lane_lo=lo, lane_hi=hi,
+      changed_into=changed_into,
       route_s=gs, flat_route_s=flat,
       lane1=l1, lane1_s=l1s, lane2=l2, lane2_s=l2s, speed_limit=vlim,
       num_lanes=num_lanes, conflicts=_conflict_pairs(road_map, ranges),
