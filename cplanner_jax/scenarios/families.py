@@ -17,7 +17,8 @@ import numpy as np
 from cplanner_jax.data.datatypes import (CURRENT_TIME_INDEX, NUM_FRAMES,
                                          TrafficLightState)
 from cplanner_jax.scenarios import agents as agents_lib
-from cplanner_jax.scenarios import lane_graph, maps, polyline, traffic
+from cplanner_jax.scenarios import (behaviours, lane_graph, maps, polyline,
+                                    traffic)
 
 # Simulated warm-up before the first logged frame, so that the history
 # already shows settled traffic.
@@ -183,18 +184,76 @@ def _corridor_sdc_setup(rng, road_map, speed, lane_index):
   return route, s0, v0
 
 
+# Cruise: the share of SDCs that start stopped in a queue (held by a light
+# or congestion beyond the map; real SDCs are at rest at frame 10 in about
+# 1 of 5 logs), the step at which the queue's head moves off, and each
+# follower's start delay after the car ahead (steps). In the `slow` mode
+# the SDC sets off this much later (a hesitant start).
+CRUISE_QUEUED = 0.5
+QUEUE_RELEASE = (CURRENT_STEP - 20, CURRENT_STEP - 5)
+QUEUE_REACTION = (4, 8)
+QUEUE_AHEAD = (1, 4)
+QUEUE_HESITATION = 40
+# Drivers pull away from a standstill more briskly than they speed up in
+# flow (m/s^2, the SDC's IDM acceleration when queued).
+QUEUE_START_ACCEL = (1.0, 1.6)
+
+
+def _rest_line(agent) -> float:
+  """The hold line at which `agent`, at rest at its start, stays exactly
+  where it is (IDM rests `min_gap` behind a virtual stop, which sits the
+  line margin past the line)."""
+  return (agent.s0 + agent.length / 2 + agent.min_gap -
+          behaviours.VEHICLE_LINE_MARGIN)
+
+
+def _queue_ahead(rng, route, sdc, speed, agents, occ, hesitation):
+  """Stopped cars ahead of the SDC on its route, each at its rest gap
+  behind the next; the head moves off at a drawn step, each follower (the
+  SDC last, `hesitation` steps later still) a reaction later. Holds keep
+  every car at rest until then."""
+  release = int(rng.integers(*QUEUE_RELEASE))
+  queue = []
+  s_back, back_length, back_gap = sdc.s0, sdc.length, sdc.min_gap
+  for _ in range(int(rng.integers(*QUEUE_AHEAD))):
+    car = agents_lib.vehicle(rng, route, 0.0, 0.0,
+                             speed * float(rng.uniform(0.8, 1.0)))
+    car.s0 = s_back + back_length / 2 + back_gap + car.length / 2
+    queue.append(car)
+    s_back, back_length, back_gap = car.s0, car.length, car.min_gap
+  for car in queue:
+    _register(occ, route, car.s0, car, back=0.0, front=0.0)
+  _register(occ, route, queue[-1].s0, queue[-1], back=0.0, front=30.0)
+  # The head first; the SDC starts after the current frame, so every log's
+  # SDC is at rest at frame 10.
+  followers = queue[::-1] + [sdc]
+  for car in followers:
+    car.hold = (_rest_line(car), 0, release)
+    release += int(rng.integers(*QUEUE_REACTION))
+  sdc.hold = (sdc.hold[0], 0, max(sdc.hold[2], CURRENT_STEP + 1) +
+              hesitation)
+  agents.extend(queue)
+
+
 def cruise(rng, mode):
   road_map, speed = _corridor_common(rng)
   agents, occ = [], agents_lib.Occupancy()
   corridor = road_map.info['corridor']
   lane = int(rng.integers(len(corridor.fwd)))
   route, s0, v0 = _corridor_sdc_setup(rng, road_map, speed, lane)
+  queued = bool(rng.random() < CRUISE_QUEUED)
   factor = float(rng.uniform(0.55, 0.7)) if mode == 'slow' else float(
       rng.uniform(1.0, 1.15))
-  sdc = _sdc(rng, route, s0, v0, speed, switch={'step': CURRENT_STEP,
-                                                'v_desired': speed * factor})
+  sdc = _sdc(rng, route, s0, 0.0 if queued else v0, speed,
+             switch={'step': CURRENT_STEP, 'v_desired': speed * factor})
   agents.append(sdc)
-  _register(occ, route, s0, sdc, back=12.0, front=30.0 + speed * 3)
+  if queued:
+    sdc.accel = float(rng.uniform(*QUEUE_START_ACCEL))
+    _register(occ, route, s0, sdc, back=12.0, front=0.0)
+    _queue_ahead(rng, route, sdc, speed, agents, occ,
+                 QUEUE_HESITATION if mode == 'slow' else 0)
+  else:
+    _register(occ, route, s0, sdc, back=12.0, front=30.0 + speed * 3)
   _corridor_background(rng, road_map, agents, occ, speed,
                        density=float(rng.uniform(4.0, 9.0)))
   return Scene(road_map, agents, [])
@@ -224,6 +283,39 @@ def _keep_beside_clear(occ, route, s0, neighbour, *, back, front):
           front)
 
 
+# A lead that brakes to a halt does so for a stalled car in the lane ahead
+# (m between them at rest); IDM agents (the protocol) brake for
+# it too, where a scripted brake alone would vanish. The lead rests at least
+# IDM's 2 m rest gap behind it, so an IDM lead never stops short of the
+# log's.
+LEAD_BLOCKER_GAP = (2.5, 4.0)
+LEAD_REST_GAP = (2.0, 3.0)
+
+
+def _block_lead(rng, road_map, agents, occ, route):
+  """Puts a stopped car where the braking lead (`agents[1]`) comes to rest
+  in the mode-neutral rollout."""
+  lead = agents[1]
+  lead.min_gap = float(rng.uniform(*LEAD_REST_GAP))
+  out = _neutral_rollout(road_map, agents)
+  stopped = np.nonzero((np.arange(NUM_STEPS) > lead.brake[0]) &
+                       (out.v[:, 1] < 0.05))[0]
+  rest = int(stopped[0]) if len(stopped) else NUM_STEPS - 1
+  rest_s = float(out.s[rest, 1])
+  # Car following sees it once the lead is at rest (IDM's own braking for
+  # it would stop the lead short of where its hard brake does).
+  blocker = agents_lib.vehicle(rng, route, 0.0, 0.0, 0.0, role='stopped',
+                               frozen=True, seen_from=rest)
+  blocker.s0 = (rest_s + lead.length / 2 +
+                max(float(rng.uniform(*LEAD_BLOCKER_GAP)), lead.min_gap) +
+                blocker.length / 2)
+  agents.append(blocker)
+  # Nothing between the lead and the stalled car (background would slow the
+  # lead, which then stops short of where the rollout above put it).
+  _register(occ, route, lead.s0, lead, back=0.0,
+            front=blocker.s0 - lead.s0 + 10.0)
+
+
 def lead_brake(rng, mode):
   road_map, speed, route, neighbour, s0, v0 = _multi_lane_start(rng)
   agents, occ = [], agents_lib.Occupancy()
@@ -240,6 +332,8 @@ def lead_brake(rng, mode):
   agents.append(lead)
   _register(occ, route, s0, sdc, back=12.0, front=0.0)
   _register(occ, route, lead_s, lead, back=0.0, front=25.0)
+  if lead.brake[2] == 0.0:
+    _block_lead(rng, road_map, agents, occ, route)
   # The neighbouring lane is kept clear near the SDC (whatever the mode) so
   # that the lane change is possible.
   _keep_beside_clear(occ, route, s0, neighbour, back=35.0, front=70.0)
@@ -390,8 +484,9 @@ def crosswalk(rng, mode):
   route = _corridor_route(road_map, segs)
   station_s = _lane_s_at(road_map, segs, info['station'])
   v0 = float(speed * rng.uniform(0.75, 1.0))
-  # The SDC reaches the crossing 2-4 s after the current frame.
-  s0 = max(station_s - v0 * (3.0 + float(rng.uniform(2.0, 4.0))), 10.0)
+  # The SDC reaches the crossing 3-5 s after the current frame: a yield
+  # brakes at ~1.5 m/s^2, not hard.
+  s0 = max(station_s - v0 * (3.0 + float(rng.uniform(3.0, 5.0))), 10.0)
   # Until its decision the SDC does not slow for walkers still on the kerb
   # (a short gap acceptance), so the key walkers' timing holds.
   sdc = _sdc(rng, route, s0, v0, speed,
@@ -457,10 +552,11 @@ def parked_street(rng, mode):
   route = _corridor_route(road_map, corridor.fwd[0])
   v0 = float(speed * rng.uniform(0.7, 1.0))
   s0 = float(rng.uniform(35.0, 60.0))
-  # The SDC reaches the van 3-5 s after the current frame.
+  # The SDC reaches the van 4-6 s after the current frame, so that a wait
+  # before the nudge brakes gently.
   van_length = float(rng.uniform(5.5, 6.8))
   van_width = float(rng.uniform(2.0, 2.2))
-  van_s = s0 + v0 * (3.0 + float(rng.uniform(3.0, 5.0))) + van_length / 2
+  van_s = s0 + v0 * (3.0 + float(rng.uniform(4.0, 6.0))) + van_length / 2
   sdc = _sdc(rng, route, s0, v0, speed)
   protrusion = float(rng.uniform(*VAN_PROTRUSION))
   nudge = max(protrusion - (w - sdc.width) / 2 +
@@ -597,6 +693,20 @@ def _green_plan(rng, arms, green_arm, num_steps):
   return plan, {'green': g}
 
 
+# Unprotected lefts: the share of SDCs waiting at the line on green for a
+# gap in the oncoming stream (at rest at frame 10), and the step range until
+# which they wait.
+LEFT_WAITING = 0.4
+LEFT_WAIT_UNTIL = (CURRENT_STEP - 5, CURRENT_STEP + 10)
+
+
+def _waiting_at_line(rng, wait_until):
+  """The `_junction_turn` start of an SDC at rest just before its stop line
+  (its front half an SDC and the line margin back) until `wait_until`."""
+  return (0.0, 2.5 + behaviours.VEHICLE_LINE_MARGIN +
+          float(rng.uniform(0.2, 0.8)), int(rng.integers(*wait_until)))
+
+
 def unprotected_left(rng, mode):
   arms = (0, 1, 2, 3)
   road_map = maps.intersection_map(
@@ -604,8 +714,10 @@ def unprotected_left(rng, mode):
       speed_limit=float(rng.uniform(10.0, 14.0)), left_lanes={0: True},
       n_in={2: int(rng.integers(1, 3))},
       signal_plan=_green_plan(rng, arms, 0, NUM_STEPS))
+  start = (_waiting_at_line(rng, LEFT_WAIT_UNTIL)
+           if rng.random() < LEFT_WAITING else None)
   return _junction_turn(rng, road_map, mode, arm=0, turn='left',
-                        key_arm=2, key_turn='straight')
+                        key_arm=2, key_turn='straight', start=start)
 
 
 def right_turn(rng, mode):
@@ -617,9 +729,11 @@ def right_turn(rng, mode):
         speed_limit=float(rng.uniform(10.0, 14.0)), n_out={0: 1},
         signal_plan=_green_plan(rng, arms, 3, NUM_STEPS))
     # With green, the conflicts are the pedestrians crossing the exit arm
-    # and the oncoming left turner heading for the same exit lane.
+    # and the oncoming left turner heading for the same exit lane. Until its
+    # decision the SDC does not slow for the walkers (a comfortable SDC that
+    # did would reach them late, and yield in the `go` mode too).
     return _junction_turn(rng, road_map, mode, arm=3, turn='right',
-                          key_arm=1, key_turn='left')
+                          key_arm=1, key_turn='left', approach_t_gap=0.5)
   arms = (0, 2, 3)
   road_map = maps.intersection_map(
       rng, arms=arms, signalled=False, num_steps=NUM_STEPS,
@@ -648,9 +762,7 @@ def stop_sign(rng, mode):
   turn = str(rng.choice(['straight', 'left']))
   key_arm = int(rng.choice([1, 3]))
   if rng.random() < STOP_SIGN_WAITING:
-    # Front at rest just before the line (half an SDC, the line margin).
-    start = (0.0, 2.5 + 1.0 + float(rng.uniform(0.2, 0.8)),
-             int(rng.integers(*STOP_SIGN_WAIT_UNTIL)))
+    start = _waiting_at_line(rng, STOP_SIGN_WAIT_UNTIL)
   else:
     v0 = float(rng.uniform(3.0, 8.0))
     start = (v0, v0 * float(rng.uniform(1.2, 2.0)) +
@@ -658,8 +770,7 @@ def stop_sign(rng, mode):
   # Every arm stops: the stream is kept clear for as long as the SDC's stop
   # and turn take, so the key car is whom it takes turns with.
   return _junction_turn(rng, road_map, mode, arm=0, turn=turn,
-                        key_arm=key_arm, key_turn='straight', start=start,
-                        clear_steps=90)
+                        key_arm=key_arm, key_turn='straight', start=start)
 
 
 def _connector(road_map, arm, turn, lane=None):
@@ -670,11 +781,13 @@ def _connector(road_map, arm, turn, lane=None):
 
 
 def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
-                   start=None, clear_steps=60):
+                   start=None, clear_steps=90, approach_t_gap=3.0):
   """`start`: the SDC's (speed, distance to its stop line, step until
   which it waits at the line or None), instead of the default approach.
   `clear_steps`: how long after the current frame the SDC's conflict zones
-  are kept clear of background streams."""
+  are kept clear of background streams (to the log's end: a comfortable
+  SDC that slowed early for a stream found no gap in it).
+  `approach_t_gap`: the SDC's gap acceptance until its decision."""
   maps.finalize(road_map)
   info = road_map.info
   lanes = road_map.lanes
@@ -694,9 +807,10 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
   s0 = lanes[src].length - d_stop
   speed = float(lanes[src].speed_limit)
   sdc = _sdc(rng, route, s0, v0, speed,
-             switch={'step': CURRENT_STEP, 't_gap': _T_GAP[mode]}, t_gap=3.0)
+             switch={'step': CURRENT_STEP, 't_gap': _T_GAP[mode]},
+             t_gap=approach_t_gap)
   if wait_until is not None:
-    sdc.hold = (lanes[src].length, 0, wait_until)
+    sdc.hold = (_rest_line(sdc), 0, wait_until)
   agents.append(sdc)
   _register(occ, route, s0, sdc, back=8.0, front=d_stop)
   interest = []
@@ -725,8 +839,13 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
                            quiet_walks=quiet)
   neutral = _clear_conflict_stream(road_map, agents, [conn], clear_steps)
   if info['signalled']:
-    neutral = _time_key_pedestrians(rng, road_map, agents, conn, key_walk,
-                                    interest[:], neutral)
+    # Timed on the SDC's arrival without them (on their short run-ups they
+    # would hold it at the crosswalk, and its arrival would come late).
+    unhindered = _neutral_rollout(road_map, [a for i, a in enumerate(agents)
+                                             if i not in interest])
+    timed = _time_key_pedestrians(rng, road_map, agents, conn, key_walk,
+                                  interest[:], unhindered)
+    neutral = neutral if timed is unhindered else None
   if key_arm is not None:
     _add_timed_key(rng, road_map, agents, conn, src, key_arm, key_turn,
                    speed, interest, neutral)
