@@ -5,8 +5,9 @@ policies against IDM agents on generated validation scenarios.
         [--data 'DIR/validation.tfrecord@K'] [--batch 8]
 
 SCENARIOS.md's target: the constant-velocity SDC with IDM agents fails
-(collision or off-road at any scored step) in >= 30 % of validation
-episodes. Also reports the expert (log) SDC against IDM agents and against
+in >= 30 % of validation episodes, where failing is a collision or
+off-road at any scored step, or a progress ratio under 50 % (issue 12: a
+stopped start that never moves fails). Also reports the expert (log) SDC against IDM agents and against
 log replay (the latter is 0 % by construction of the suite). Every row runs
 the evaluator's own batch rollout under the planning protocol
 (`sim.config.PROTOCOL`), except the rows labelled 'waymax env' (upstream
@@ -50,6 +51,10 @@ SETTINGS = (
 )
 
 
+# An episode whose progress ratio stays under this fails.
+STALLED_PROGRESS = 0.5
+
+
 def _runner(policy_name: str, config):
   """The evaluator's own jitted batch rollout (SDC metrics, exact
   off-road): these numbers are the evaluator's."""
@@ -82,7 +87,7 @@ def main():
   seed_key = jax.random.PRNGKey(0)
   for policy_name, setting, config in SETTINGS:
     run = _runner(policy_name, config)
-    col, off = [], []
+    col, off, prog = [], [], []
     kept, logged = 0, 0  # non-SDC objects simulated / logged at frame 50
     for k in range(0, n, args.batch):
       batch = datatypes.stack_scenarios(scenarios[k:k + args.batch])
@@ -90,30 +95,35 @@ def main():
           seed_key, k, args.batch)))
       col.extend(np.asarray(out['episode'].collision).tolist())
       off.extend(np.asarray(out['episode'].off_road).tolist())
+      prog.extend(np.asarray(out['episode'].progress).tolist())
       others = ~np.asarray(batch.object_metadata.is_sdc)
       kept += int((np.asarray(out['trajectory']['valid'])[..., 50]
                    & others).sum())
       logged += int((np.asarray(batch.log_trajectory.valid)[..., 50]
                      & others).sum())
     col, off = np.array(col), np.array(off)
-    fail = col | off
+    stalled = np.array(prog) < STALLED_PROGRESS
+    fail = col | off | stalled
     per_family = collections.defaultdict(list)
     for f, x in zip(fams, fail):
       per_family[f].append(bool(x))
     rows[f'{policy_name}, {config.agents} agents ({setting})'] = {
         'setting': config.describe(),
         'collision': float(col.mean()), 'off_road': float(off.mean()),
+        'stalled': float(stalled.mean()),
         'failure': float(fail.mean()),
         'objects_at_frame_50': {'simulated': kept, 'logged': logged},
         'per_family_failure': {f: float(np.mean(v))
                                for f, v in sorted(per_family.items())}}
   print(f'| SDC policy, agents, setting (n={n}) | collision | off-road | '
-        'failure | objects at frame 50, simulated / logged |')
-  print('|---|---|---|---|---|')
+        'progress < 50 % | failure | objects at frame 50, simulated / '
+        'logged |')
+  print('|---|---|---|---|---|---|')
   for name, r in rows.items():
     at50 = r['objects_at_frame_50']
     print(f"| {name} | {r['collision']:.1%} | {r['off_road']:.1%} | "
-          f"{r['failure']:.1%} | {at50['simulated']:,} / "
+          f"{r['stalled']:.1%} | {r['failure']:.1%} | "
+          f"{at50['simulated']:,} / "
           f"{at50['logged']:,} |")
   print()
   families = sorted({f for f in fams})
