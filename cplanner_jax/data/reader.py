@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import glob
+import itertools
 import os
 import re
 from typing import Iterator, Sequence
@@ -113,9 +114,7 @@ def decode_record(data: bytes, padding: PaddingConfig = PaddingConfig(),
 
 def _decode_record(data: bytes, padding: PaddingConfig, record_format: str
                    ) -> tuple[Scenario, str, MapTruncation | None]:
-  if record_format not in RECORD_FORMATS:
-    raise ValueError(f'record_format must be one of {RECORD_FORMATS}, got '
-                     f'{record_format!r}')
+  _check_format(record_format)
   kind = detect_format(data) if record_format == 'auto' else record_format
   if kind == 'example':
     scenario, truncation = womd_example.decode(data, padding)
@@ -154,18 +153,50 @@ def read_scenarios(spec, *, padding: PaddingConfig = PaddingConfig(),
     FileNotFoundError: at call time, when the spec matches no file.
     ValueError: an unknown `record_format`.
   """
-  if record_format not in RECORD_FORMATS:
-    raise ValueError(f'record_format must be one of {RECORD_FORMATS}, got '
-                     f'{record_format!r}')
+  _check_format(record_format)
   # Checked now, not at the first `next`: a bad spec fails where it is given.
   paths = expand_spec(spec)
   stats = ReadStats() if stats is None else stats
-  return _iterate(paths, padding, record_format, skip_bad, stats)
+  return (scenario for _, scenario in _iterate(
+      paths, [0] * len(paths), padding, record_format, skip_bad, stats))
 
 
-def _iterate(paths, padding, record_format, skip_bad,
-             stats: ReadStats) -> Iterator[Scenario]:
-  for path in paths:
+def read_indexed_scenarios(spec, *, part: int = 0, num_parts: int = 1,
+                           padding: PaddingConfig = PaddingConfig(),
+                           record_format: str = 'auto',
+                           skip_bad: bool = False,
+                           stats: ReadStats | None = None
+                           ) -> Iterator[tuple[int, Scenario]]:
+  """`(index, scenario)` of the files `part::num_parts` of `spec`, for one
+  of `num_parts` readers (processes) that share a spec file by file.
+
+  `index` is the record's position in the whole spec: every record of the
+  files before it counts (`tfrecord.count_records`, bad records included),
+  so the parts number their scenarios as one reader of every file would,
+  and a skipped record leaves the others' indices unchanged. Other
+  arguments and errors: as `read_scenarios`.
+  """
+  _check_format(record_format)
+  if not 0 <= part < num_parts:
+    raise ValueError(f'part {part} of {num_parts}: expected 0 <= part < '
+                     'num_parts')
+  paths = expand_spec(spec)
+  offsets = list(itertools.accumulate(
+      (tfrecord.count_records(p) for p in paths[:-1]), initial=0))
+  stats = ReadStats() if stats is None else stats
+  return _iterate(paths[part::num_parts], offsets[part::num_parts],
+                  padding, record_format, skip_bad, stats)
+
+
+def _check_format(record_format: str) -> None:
+  if record_format not in RECORD_FORMATS:
+    raise ValueError(f'record_format must be one of {RECORD_FORMATS}, got '
+                     f'{record_format!r}')
+
+
+def _iterate(paths, offsets, padding, record_format, skip_bad,
+             stats: ReadStats) -> Iterator[tuple[int, Scenario]]:
+  for path, offset in zip(paths, offsets):
     records = tfrecord.iter_records(path, yield_bad=skip_bad)
     while True:
       try:
@@ -194,7 +225,7 @@ def _iterate(paths, padding, record_format, skip_bad,
       stats.formats[kind] = stats.formats.get(kind, 0) + 1
       if truncation is not None:
         stats.map_truncations.append(truncation)
-      yield scenario
+      yield int(offset) + record.index, scenario
 
 
 def _skip(stats: ReadStats, error: ScenarioReadError) -> None:

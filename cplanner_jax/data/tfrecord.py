@@ -113,6 +113,30 @@ def iter_records(path: str | os.PathLike, check_crc: bool = True,
       index += 1
 
 
+def count_records(path: str | os.PathLike) -> int:
+  """The records `iter_records(path)` would number (0, 1, ...), found by
+  seeking past each record's data: those before a broken length field or a
+  truncated record count, as they would be read; nothing after one does."""
+  path = os.fspath(path)
+  size = os.path.getsize(path)
+  count, offset = 0, 0
+  with open(path, 'rb') as stream:
+    while True:
+      stream.seek(offset)
+      header = _read_exact(stream, _HEADER_BYTES)
+      if len(header) < _HEADER_BYTES:
+        return count
+      length_bytes = header[:_LENGTH.size]
+      (length,) = _LENGTH.unpack(length_bytes)
+      (length_crc,) = _CRC.unpack_from(header, _LENGTH.size)
+      if masked_crc32c(length_bytes) != length_crc:
+        return count
+      offset += _HEADER_BYTES + length + _CRC.size
+      if offset > size:
+        return count
+      count += 1
+
+
 def encode_record(data: bytes) -> bytes:
   """The framed bytes of one record."""
   length_bytes = _LENGTH.pack(len(data))

@@ -88,3 +88,25 @@ def test_bad_format_argument(tmp_path):
     reader.read_scenarios(tmp_path / 'absent@4')
   with pytest.raises(ValueError, match='record_format'):
     writer.write_scenarios(tmp_path / 'x', [], record_format='auto')
+
+
+def test_parts_of_a_spec_number_their_scenarios_as_one_reader(scenarios,
+                                                              tmp_path):
+  encoded = [writer.encode_scenario(s) for s in scenarios]
+  shards = [[encoded[0], b'\x0a\x03not a proto', encoded[1]], [encoded[2]],
+            [], encoded[3:]]
+  for i, records in enumerate(shards):
+    tfrecord.write_records(tmp_path / f'e.tfrecord-{i:05d}-of-00004',
+                           records)
+  spec = str(tmp_path / 'e.tfrecord@4')
+  read = lambda part, parts: [
+      (i, s.id) for i, s in reader.read_indexed_scenarios(
+          spec, part=part, num_parts=parts, padding=PADDING, skip_bad=True)]
+  whole = read(0, 1)
+  # The bad record keeps its place: the scenario after it is number 2.
+  assert whole == list(zip([0, 2, 3, 4, 5], _ids(scenarios)))
+  for parts in (2, 3, 5):
+    pieces = [read(p, parts) for p in range(parts)]
+    assert sorted(x for piece in pieces for x in piece) == whole, parts
+  with pytest.raises(ValueError, match='part 2 of 2'):
+    reader.read_indexed_scenarios(spec, part=2, num_parts=2)

@@ -107,3 +107,34 @@ def test_failed_write_keeps_existing_file(tmp_path):
     tfrecord.write_records(path, failing())
   assert path.read_bytes() == before
   assert os.listdir(tmp_path) == ['keep.tfrecord']  # no temp file left
+
+
+def _indices_read(path):
+  """The record indices `iter_records` reaches, bad ones included."""
+  read = []
+  try:
+    for record in tfrecord.iter_records(path, yield_bad=True):
+      read.append(record.index)
+  except tfrecord.TFRecordError:
+    pass
+  return read
+
+
+def test_count_records_counts_what_iteration_numbers(tmp_path):
+  path = tmp_path / 'r.tfrecord'
+  tfrecord.write_records(path, [b'a' * n for n in (1, 300, 0, 17)])
+  whole = path.read_bytes()
+  assert tfrecord.count_records(path) == len(_indices_read(path)) == 4
+  cases = {
+      'truncated data': whole[:-3],
+      'truncated header': whole + b'\x01\x02',
+      # The second record's data CRC: that record is still counted.
+      'bad data crc': whole[:8 + 4 + 1 + 4 + 8 + 4 + 300 + 4 - 1] + b'\x00' +
+                      whole[8 + 4 + 1 + 4 + 8 + 4 + 300 + 4:],
+      # The second record's length CRC: it ends the file.
+      'bad length crc': whole[:8 + 4 + 1 + 4 + 8] + b'\x00\x00\x00\x00' +
+                        whole[8 + 4 + 1 + 4 + 12:],
+      'empty': b''}
+  for name, data in cases.items():
+    path.write_bytes(data)
+    assert tfrecord.count_records(path) == len(_indices_read(path)), name
