@@ -12,6 +12,15 @@ and writes to `config.output_dir`:
     over intention classes, with counts;
   * `trajectories/<scenario_id>.npz` with `save_trajectories`.
 A record that fails to load is reported and skipped.
+
+Several processes (`jax.distributed`, joined through
+`cli.initialize_distributed`) split the spec file by file: each reads its
+own shards, evaluates them on its local devices and writes its rows to
+`per_scenario.jsonl.process-<p>-of-<n>`. Once every process is done,
+process 0 gathers those rows into `per_scenario.jsonl`, in the order one
+process would have written them, and writes `summary.json`. A scenario's
+random stream is keyed by its record's position in the spec, so the rows
+are the same whatever the number of processes or devices.
 """
 
 from __future__ import annotations
@@ -33,6 +42,8 @@ from cplanner_jax import cli
 from cplanner_jax import planning
 from cplanner_jax import sharding
 from cplanner_jax import tokenize
+from jax.experimental import multihost_utils
+
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import reader
 from cplanner_jax.planning import checkpoint
@@ -71,7 +82,12 @@ def scenario_keys(seed_key: jax.Array, first_index: int, count: int
   planner's result) does not depend on the batch size, the chunk size or the
   device count.
   """
-  indices = jnp.arange(first_index, first_index + count, dtype=jnp.uint32)
+  return index_keys(seed_key, np.arange(first_index, first_index + count))
+
+
+def index_keys(seed_key: jax.Array, indices) -> jax.Array:
+  """`fold_in(seed_key, index)` for each of `indices` `[B]`."""
+  indices = jnp.asarray(indices, dtype=jnp.uint32)
   return jax.vmap(jax.random.fold_in, (None, 0))(seed_key, indices)
 
 
@@ -214,22 +230,27 @@ def make_batch_rollout(sim_config: SimConfig, policy: Callable,
   return jax.jit(sharded)
 
 
-def _batches(scenarios: Iterable[datatypes.Scenario], batch_size: int
-             ) -> Iterator[tuple[datatypes.Scenario, int]]:
-  """Fixed-size batches; the last is padded by repeating its last scenario.
+def _batches(indexed: Iterable[tuple[int, datatypes.Scenario]],
+             batch_size: int
+             ) -> Iterator[tuple[datatypes.Scenario, np.ndarray, int]]:
+  """Fixed-size batches of `(stream index, scenario)`; the last is padded by
+  repeating its last scenario.
 
-  Yields (batch `[batch_size, ...]`, number of real scenarios in it).
+  Yields (batch `[batch_size, ...]`, stream indices `[batch_size]`, number
+  of real scenarios in it).
   """
   chunk = []
-  for scenario in scenarios:
-    chunk.append(scenario)
+  for item in indexed:
+    chunk.append(item)
     if len(chunk) == batch_size:
-      yield datatypes.stack_scenarios(chunk), batch_size
+      yield (datatypes.stack_scenarios([s for _, s in chunk]),
+             np.array([i for i, _ in chunk]), batch_size)
       chunk = []
   if chunk:
     real = len(chunk)
     chunk += [chunk[-1]] * (batch_size - real)
-    yield datatypes.stack_scenarios(chunk), real
+    yield (datatypes.stack_scenarios([s for _, s in chunk]),
+           np.array([i for i, _ in chunk]), real)
 
 
 def _step_row(result: metrics_lib.MetricResult) -> list:
@@ -329,6 +350,7 @@ def evaluate(config: ml_collections.ConfigDict,
   mesh = sharding.make_mesh(jax.local_devices())
   # Every device gets the same number of scenarios per batch.
   batch_size = -(-batch_size // mesh.size) * mesh.size
+  process, processes = jax.process_index(), jax.process_count()
   stats = reader.ReadStats()
   read_path = None
   if scenarios is None:
@@ -336,17 +358,25 @@ def evaluate(config: ml_collections.ConfigDict,
     padding = datatypes.PaddingConfig(
         max_num_objects=config.data.max_num_objects,
         max_num_roadgraph_points=config.data.max_num_roadgraph_points)
-    scenarios = reader.read_scenarios(
-        config.data.path, padding=padding,
-        record_format=config.data.record_format, skip_bad=True, stats=stats)
+    indexed = reader.read_indexed_scenarios(
+        config.data.path, part=process, num_parts=processes,
+        padding=padding, record_format=config.data.record_format,
+        skip_bad=True, stats=stats)
+  else:
+    indexed = ((i, s) for i, s in enumerate(scenarios)
+               if i % processes == process)
   if config.data.max_scenarios >= 0:
-    scenarios = _take(scenarios, config.data.max_scenarios)
+    # Indices rise along each process's stream.
+    indexed = itertools.takewhile(
+        lambda item: item[0] < config.data.max_scenarios, indexed)
   fingerprint = run_fingerprint(config)
-  rows = resumable_rows(output_dir, fingerprint) if config.resume else []
+  rows_name = _rows_name(process, processes)
+  rows = (resumable_rows(output_dir, fingerprint, rows_name)
+          if config.resume else [])
   if rows:
-    print(f'evaluate: resuming {output_dir} after {len(rows)} scenarios '
-          'already written')
-    scenarios = itertools.islice(scenarios, len(rows), None)
+    print(f'evaluate: resuming {output_dir / rows_name} after {len(rows)} '
+          'scenarios already written')
+    indexed = itertools.islice(indexed, len(rows), None)
 
   run = make_batch_rollout(sim_config, policy, config.metrics.exact_offroad,
                            thresholds, min(config.chunk_size,
@@ -366,10 +396,10 @@ def evaluate(config: ml_collections.ConfigDict,
   jsonl = None  # opened with the first result: a run that reads nothing
   # leaves an earlier run's outputs as they were.
   try:
-    for batch, real in _batches(scenarios, batch_size):
+    for batch, indices, real in _batches(indexed, batch_size):
       datatypes.check_scenario(batch)
       t0 = time.perf_counter()
-      keys = scenario_keys(seed_key, len(rows), batch_size)
+      keys = index_keys(seed_key, indices)
       statics = (None if learned is None else
                  tokenize.build_static_batch(batch, learned.tokenizer))
       out = jax.device_get(run(*sharding.shard_batch(
@@ -377,9 +407,11 @@ def evaluate(config: ml_collections.ConfigDict,
           None if statics is None else sharding.shard_batch(statics, mesh)))
       if first_batch_seconds is None:
         first_batch_seconds = time.perf_counter() - t0
-        jsonl = _open_rows(output_dir, fingerprint, append=bool(rows))
+        jsonl = _open_rows(output_dir, fingerprint, rows_name,
+                           append=bool(rows))
       for i, row in enumerate(batch_rows(batch, out, real, label,
                                          sim_config, thresholds)):
+        row['index'] = int(indices[i])
         rows.append(row)
         jsonl.write(json.dumps(row) + '\n')
         if config.save_trajectories:
@@ -402,6 +434,10 @@ def evaluate(config: ml_collections.ConfigDict,
   bar.close()
   for error in stats.errors[num_errors_reported:]:
     print(f'skipped a scenario that failed to load: {error}')
+  failed = [str(e) for e in stats.errors]
+  if processes > 1:
+    rows, failed = _gather(output_dir, fingerprint, processes, process,
+                           failed)
   if not rows:
     source = ('the scenarios passed to evaluate()' if read_path is None else
               f'config.data.path={read_path!r}')
@@ -417,16 +453,18 @@ def evaluate(config: ml_collections.ConfigDict,
       'environment': sim_config.environment,
       'invalidate_on_end': sim_config.removes_agents_at_route_end,
       'allow_new_objects': sim_config.new_objects_enter,
-      'num_scenarios': len(rows), 'num_failed': stats.num_skipped,
-      'failed': [str(e) for e in stats.errors],
+      'num_scenarios': len(rows), 'num_failed': len(failed),
+      'failed': failed,
       'seconds': elapsed, 'first_batch_seconds': first_batch_seconds,
-      'batch_size': batch_size, 'num_devices': mesh.size,
+      'batch_size': batch_size, 'num_devices': jax.device_count(),
+      'num_processes': processes,
       'num_resumed': num_resumed,
       # One compile for the whole run: every batch has the same shape.
       'num_compiles': _cache_size(run),
   })
-  with open(output_dir / 'summary.json', 'w') as f:
-    json.dump(summary, f, indent=2)
+  if process == 0:
+    with open(output_dir / 'summary.json', 'w') as f:
+      json.dump(summary, f, indent=2)
   print(format_table([(f'{label} ({sim_config.agents}) all', summary['all']),
                 (f'{label} ({sim_config.agents}) intent.',
                  summary['intention_mean'])]))
@@ -444,10 +482,48 @@ def run_fingerprint(config: ml_collections.ConfigDict) -> dict:
           config[k] for k in fields}
 
 
-def resumable_rows(output_dir: pathlib.Path, fingerprint: dict) -> list:
+def _rows_name(process: int, processes: int) -> str:
+  """The rows file a process writes (one process: the output itself)."""
+  return (ROWS_FILE if processes == 1 else
+          f'{ROWS_FILE}.process-{process}-of-{processes}')
+
+
+def _gather(output_dir: pathlib.Path, fingerprint: dict, processes: int,
+            process: int, failed: list) -> tuple[list, list]:
+  """Once every process has written its rows: all rows in stream order and
+  every process's skipped records; process 0 writes them as the run's
+  `per_scenario.jsonl` (and `run.json`)."""
+  errors = output_dir / f'{_rows_name(process, processes)}.failed.json'
+  _write_atomic(errors, json.dumps(failed))
+  multihost_utils.sync_global_devices('cplanner_evaluate_rows_written')
+  rows, failed = [], []
+  for p in range(processes):
+    name = _rows_name(p, processes)
+    rows += resumable_rows(output_dir, fingerprint, name)
+    failed += json.loads((output_dir / f'{name}.failed.json').read_text())
+  rows.sort(key=lambda row: row['index'])
+  if process == 0 and rows:
+    _write_atomic(output_dir / RUN_FILE, json.dumps(fingerprint, indent=2))
+    _write_atomic(output_dir / ROWS_FILE,
+                  ''.join(json.dumps(r) + '\n' for r in rows))
+  # Nobody starts another run in this directory before the gather is read.
+  multihost_utils.sync_global_devices('cplanner_evaluate_rows_gathered')
+  return rows, failed
+
+
+def _write_atomic(path: pathlib.Path, text: str) -> None:
+  tmp = path.with_name(path.name + '.tmp')
+  tmp.write_text(text)
+  tmp.replace(path)
+
+
+def resumable_rows(output_dir: pathlib.Path, fingerprint: dict,
+                   rows_name: str = ROWS_FILE) -> list:
   """The complete rows a killed run of the same config left in
-  `output_dir` (a torn last line is dropped); [] for another run's."""
-  rows_path, run_path = output_dir / ROWS_FILE, output_dir / RUN_FILE
+  `output_dir / rows_name` (a torn last line is dropped); [] for another
+  run's."""
+  rows_path = output_dir / rows_name
+  run_path = output_dir / _run_name(rows_name)
   if not (rows_path.exists() and run_path.exists()):
     return []
   try:
@@ -466,15 +542,22 @@ def resumable_rows(output_dir: pathlib.Path, fingerprint: dict) -> list:
   return rows
 
 
-def _open_rows(output_dir: pathlib.Path, fingerprint: dict, append: bool):
-  """`per_scenario.jsonl` for writing, with the run's `run.json` beside it;
-  when resuming, rewritten to its complete rows first."""
-  rows_path = output_dir / ROWS_FILE
+def _run_name(rows_name: str) -> str:
+  """The fingerprint file beside a rows file."""
+  return RUN_FILE + rows_name[len(ROWS_FILE):]
+
+
+def _open_rows(output_dir: pathlib.Path, fingerprint: dict, rows_name: str,
+               append: bool):
+  """`rows_name` for writing, with the run's fingerprint beside it; when
+  resuming, rewritten to its complete rows first."""
+  rows_path = output_dir / rows_name
   if append:
-    rows = resumable_rows(output_dir, fingerprint)
+    rows = resumable_rows(output_dir, fingerprint, rows_name)
     rows_path.write_text(''.join(json.dumps(r) + '\n' for r in rows))
     return open(rows_path, 'a')
-  (output_dir / RUN_FILE).write_text(json.dumps(fingerprint, indent=2))
+  (output_dir / _run_name(rows_name)).write_text(
+      json.dumps(fingerprint, indent=2))
   return open(rows_path, 'w')
 
 
@@ -516,13 +599,6 @@ def _cache_size(jitted) -> int | None:
   return size() if callable(size) else None
 
 
-def _take(iterable, count):
-  for i, item in enumerate(iterable):
-    if i >= count:
-      return
-    yield item
-
-
 class _NoBar:
 
   def update(self, n):
@@ -545,6 +621,7 @@ def main(argv):
   # The table runs the evaluator once per method and seed.
   from cplanner_jax import reproduce  # pylint: disable=g-import-not-at-top
   cli.quiet_logging()
+  cli.initialize_distributed()
   config = flags.FLAGS.config
   try:
     if reproduce.is_reproduce_config(config):

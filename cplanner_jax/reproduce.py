@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import pathlib
 
+import jax
 import ml_collections
 import numpy as np
 
@@ -110,9 +111,11 @@ def run(config: ml_collections.ConfigDict) -> dict:
   result = {'data': config.data.path, 'max_scenarios':
             config.data.max_scenarios, 'agents': config.sim.agents,
             'seeds': seeds, 'methods': rows}
-  (out_dir / 'reproduce.json').write_text(json.dumps(result, indent=2))
   table = format_markdown(result)
-  (out_dir / 'reproduce.md').write_text(table + '\n')
+  # Every process holds the gathered summaries; one writes them.
+  if jax.process_index() == 0:
+    (out_dir / 'reproduce.json').write_text(json.dumps(result, indent=2))
+    (out_dir / 'reproduce.md').write_text(table + '\n')
   print(table)
   return result
 

@@ -6,6 +6,7 @@ import pathlib
 import numpy as np
 import pytest
 
+import distributed_helpers
 import evaluate_helpers
 
 from cplanner_jax import config_files
@@ -310,3 +311,83 @@ def test_a_killed_evaluation_resumes_from_the_rows_written(records,
   again = evaluate.evaluate(
       config, policy=evaluate_helpers.noisy_constant_velocity)
   assert again['num_resumed'] == 3 and again['all'] == summary['all']
+
+
+_PROCESS_SCRIPT = """
+import json, sys
+sys.path.insert(0, {tests!r})
+from cplanner_jax import cli
+cli.initialize_distributed()
+import jax
+import ml_collections
+import evaluate_helpers
+from cplanner_jax import evaluate
+
+config = ml_collections.ConfigDict(json.loads(sys.argv[1]))
+summary = evaluate.evaluate(config,
+                            policy=evaluate_helpers.noisy_constant_velocity)
+print('PROCESS_EVAL_OK', jax.process_index(), summary['num_processes'],
+      summary['num_scenarios'], summary['num_resumed'])
+"""
+
+
+def _run_processes(config, count):
+  import os  # pylint: disable=g-import-not-at-top
+  import sys  # pylint: disable=g-import-not-at-top
+  tests = pathlib.Path(__file__).resolve().parent
+  return distributed_helpers.run_processes(
+      [sys.executable, '-c', _PROCESS_SCRIPT.format(tests=str(tests)),
+       config.to_json()], count, dict(os.environ, JAX_PLATFORMS='cpu'),
+      cwd=tests.parent, timeout=300)
+
+
+@pytest.mark.slow
+def test_two_processes_read_their_own_shards_and_process_0_writes_the_rows(
+    tmp_path):
+  """Three shards over two processes (one reads two, one reads one, a bad
+  record among them): the gathered rows are the rows of one process, in
+  the same order, with the same random streams; a rerun resumes them."""
+  scenarios = [testing.random_scenario(seed, _PADDING) for seed in range(5)]
+  encoded = [writer.encode_scenario(s) for s in scenarios]
+  data = tmp_path / 'data'
+  data.mkdir()
+  shards = [[encoded[0], b'\x0a\x03not a proto', encoded[1]], [encoded[2]],
+            encoded[3:]]
+  for i, records in enumerate(shards):
+    tfrecord.write_records(data / f'eval.tfrecord-{i:05d}-of-00003', records)
+  spec = data / 'eval.tfrecord@3'
+  config = _config(tmp_path, spec, batch_size=2, chunk_size=1,
+                   output_dir=str(tmp_path / 'two'),
+                   **{'sim.agents': 'idm', 'sim.num_steps': 10,
+                      'policy.label': 'noisy'})
+  outputs = _run_processes(config, 2)
+  for index, output in enumerate(outputs):
+    assert f'PROCESS_EVAL_OK {index} 2 5 0' in output, output[-2000:]
+  two = tmp_path / 'two'
+  assert sorted(p.name for p in two.glob('per_scenario.jsonl.process-*')
+                if not p.name.endswith('.json')) == [
+                    'per_scenario.jsonl.process-0-of-2',
+                    'per_scenario.jsonl.process-1-of-2']
+  config.output_dir = str(tmp_path / 'one')
+  one_summary = evaluate.evaluate(
+      config, policy=evaluate_helpers.noisy_constant_velocity)
+  assert _rows(two) == _rows(tmp_path / 'one')
+  assert [json.loads(r)['index'] for r in _rows(two)] == [0, 2, 3, 4, 5]
+  two_summary = json.loads((two / 'summary.json').read_text())
+  for key in ('all', 'intention_mean', 'per_intention', 'num_scenarios',
+              'num_failed'):
+    assert two_summary[key] == one_summary[key], key
+  assert two_summary['num_processes'] == 2
+  # The same command again: each process resumes its own rows.
+  outputs = _run_processes(_with_output(config, two), 2)
+  for index, output in enumerate(outputs):
+    assert f'PROCESS_EVAL_OK {index} 2 5 ' in output, output[-2000:]
+  # Process 0 has shards 0 and 2 (4 scenarios), process 1 shard 1.
+  assert ' 2 5 4' in outputs[0] and ' 2 5 1' in outputs[1]
+  assert _rows(two) == _rows(tmp_path / 'one')
+
+
+def _with_output(config, out_dir):
+  config = config.copy_and_resolve_references()
+  config.output_dir = str(out_dir)
+  return config

@@ -24,7 +24,8 @@ def get_config() -> ml_collections.ConfigDict:
   config.data.path = 'out/demo/validation/validation.tfrecord*'
   # 'auto' | 'example' | 'scenario'.
   config.data.record_format = 'auto'
-  # Evaluate at most this many scenarios (-1: all).
+  # Evaluate the first this many records of the spec (-1: all); a bad one
+  # among them counts (`reader.read_indexed_scenarios`).
   config.data.max_scenarios = -1
   # WOMD v1.1 padding: 128 objects, 20,000 roadgraph points.
   config.data.max_num_objects = 128

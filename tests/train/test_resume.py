@@ -2,13 +2,13 @@
 
 import json
 import signal
-import socket
 import subprocess
 import time
 
 import numpy as np
 import pytest
 
+from tests import distributed_helpers
 from tests.train import train_testlib
 
 
@@ -90,27 +90,9 @@ def test_four_devices_give_the_loss_and_params_of_one(train_config, tmp_path,
                                atol=tolerance, err_msg=name)
 
 
-def _free_port() -> int:
-  with socket.socket() as s:
-    s.bind(('127.0.0.1', 0))
-    return s.getsockname()[1]
-
-
 def _run_two_processes(config, workdir, env):
-  port = _free_port()
-  processes = []
-  for index in range(2):
-    process_env = dict(env)
-    process_env.update(CPLANNER_COORDINATOR=f'127.0.0.1:{port}',
-                       CPLANNER_NUM_PROCESSES='2',
-                       CPLANNER_PROCESS_ID=str(index))
-    processes.append(subprocess.Popen(
-        train_testlib.run_command(config, workdir), env=process_env,
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
-  outputs = [p.communicate(timeout=600)[0] for p in processes]
-  for process, output in zip(processes, outputs):
-    assert process.returncode == 0, output[-4000:]
-  return outputs
+  return distributed_helpers.run_processes(
+      train_testlib.run_command(config, workdir), 2, env)
 
 
 @pytest.mark.slow

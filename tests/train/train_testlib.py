@@ -22,7 +22,7 @@ import ml_collections
 import numpy as np
 config = ml_collections.ConfigDict(json.loads(sys.argv[1]))
 workdir = sys.argv[2]
-from cplanner_jax.train.__main__ import initialize_distributed
+from cplanner_jax.cli import initialize_distributed
 initialize_distributed()
 from cplanner_jax.train import trainer
 last = trainer.train(config, workdir)
