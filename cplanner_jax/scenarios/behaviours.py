@@ -50,13 +50,21 @@ YIELD_STOP_SHORT = 0.5
 # Merge and diverge zones order agents within this distance of the entry
 # (m, negative: before it).
 MERGE_NEAR = -40.0
-# Gap acceptance before a merge looks this far back and this far ahead.
+# Gap acceptance before a merge looks this far back (m, or this many
+# seconds at speed, whichever is farther) and this far ahead.
 MERGE_APPROACH = -50.0
+MERGE_APPROACH_TIME = 4.0  # s
 MERGE_HORIZON = 10.0  # s
 # Committed to a merge: unable to stop before it at this deceleration
-# (m/s^2) while moving faster than `COMMIT_SPEED` (m/s).
+# (m/s^2), or nearer than this time at speed (s: at freeway speeds a driver
+# still slows to merge behind a car long after it could stop), while
+# moving faster than `COMMIT_SPEED` (m/s).
 MERGE_COMMIT_DECEL = 3.0
+MERGE_COMMIT_TIME = 2.0
 COMMIT_SPEED = 1.0
+# Faster than this (m/s), a merging agent that yields, or drops behind a
+# car alongside, aims to stop by the zone's end rather than its entry.
+MERGE_TAPER_SPEED = 18.0
 # Lights: a vehicle runs a yellow it cannot stop for at this deceleration.
 LIGHT_STOP_DECEL = 3.5
 # A stop line counts until the front is this far past it (m).
@@ -94,6 +102,7 @@ class Params:
   decel: np.ndarray
   min_gap: np.ndarray
   t_gap: np.ndarray
+  courtesy: np.ndarray
 
   @classmethod
   def of(cls, agents) -> 'Params':
@@ -163,6 +172,7 @@ class RolloutPlan:
   lights: StopLines
   light_states: np.ndarray  # [num lights, num steps]
   stop_signs: StopLines
+  time_step: float  # s
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,7 +191,7 @@ class StepState:
   front: np.ndarray  # [N] arc length of the front bumper
   rear: np.ndarray  # [N]
   desired_speed: np.ndarray  # [N] min(desired, the route's limit at s)
-  released: np.ndarray  # [L] stop signs an agent has stopped at
+  released_at: np.ndarray  # [L] step its agent stopped at it (inf: not yet)
   arrivals: '_Arrivals | None'  # at the conflict zones (None: no zones)
 
 
@@ -216,7 +226,7 @@ NO_CONSTRAINTS = Constraints(np.zeros(0, np.int64), np.zeros(0), np.zeros(0),
 
 
 def step_state(plan: RolloutPlan, params: Params, t: int, s, v,
-               released) -> StepState:
+               released_at) -> StepState:
   n, num_points = plan.route_s.shape
   rows = np.arange(n)
   # The route point at or before s, found in one search over all rows.
@@ -234,7 +244,7 @@ def step_state(plan: RolloutPlan, params: Params, t: int, s, v,
       lane_a=at(plan.lane1), lane_b=at(plan.lane2),
       sa=at(plan.lane1_s) + ds, sb=at(plan.lane2_s) + ds,
       desired_speed=np.minimum(params.v_desired, at(plan.speed_limit)),
-      released=released,
+      released_at=released_at,
       arrivals=(_arrivals(plan.conflicts, params, front, rear, v, active)
                 if len(plan.conflicts.i) else None))
 
@@ -316,6 +326,7 @@ def crossing_yields(plan: RolloutPlan, state: StepState) -> Constraints:
   if a is None:
     return NO_CONSTRAINTS
   tie = c.prio == 0
+  in_turn, turn_yield = _stop_turns(plan, state)
   j_prio = (c.prio > 0) | (tie & ((a.eta_j < a.eta_i - ETA_TIE) | (
       (np.abs(a.eta_j - a.eta_i) <= ETA_TIE) & (c.j < c.i))))
   stop_i = (c.zi_in - a.fi) > a.vi**2 / (2 * CONFLICT_STOP_DECEL)
@@ -326,10 +337,42 @@ def crossing_yields(plan: RolloutPlan, state: StepState) -> Constraints:
       ((c.zj_in - a.fj) <= a.vj**2 / (2 * CONFLICT_STOP_DECEL)) &
       (a.vj > CROSS_COMMIT_SPEED)))
   y = (c.kind == lane_graph.CROSS) & a.live & i_before & ~j_cleared & (
-      j_occupies | (j_prio & a.gap_accepted & stop_i) |
+      j_occupies | (~in_turn & j_prio & a.gap_accepted & stop_i) |
+      turn_yield |
       (j_committed & (a.eta_j < a.eta_i + COMMITTED_ARRIVAL_MARGIN)))
   return Constraints.virtual_stops(c.i[y], (c.zi_in - YIELD_STOP_SHORT -
                                             a.fi)[y], c.j[y])
+
+
+def _stop_turns(plan: RolloutPlan, state: StepState):
+  """Taking turns at stop signs, per conflict pair `[E]`: (whether both
+  parties stop at a sign before the zone with equal priority, as at an
+  all-way stop; whether i must let j go first).
+
+  Whoever stopped at its line first goes first (ties: the lower row). An
+  agent's turn comes its `courtesy` (s) after its stop: a courteous driver
+  waves through whoever stops within that time, and waits for a car still
+  approaching that would. The order is total, so no two agents wait for
+  each other."""
+  c, a = plan.conflicts, state.arrivals
+  lines = plan.stop_signs
+  if not len(lines.agent):
+    none = np.zeros(len(c.i), bool)
+    return none, none
+  n = len(state.s)
+  line_s = np.full(n, np.inf)
+  np.minimum.at(line_s, lines.agent, lines.s)
+  stopped = np.full(n, np.inf)
+  np.minimum.at(stopped, lines.agent, state.released_at * plan.time_step)
+  in_turn = ((c.prio == 0) & (line_s[c.i] <= c.zi_in) &
+             (line_s[c.j] <= c.zj_in))
+  turn_i = stopped[c.i] + state.params.courtesy[c.i]
+  turn_j = stopped[c.j] + state.params.courtesy[c.j]
+  now = state.t * plan.time_step
+  j_first = np.where(np.isfinite(turn_j),
+                     (turn_j < turn_i) | ((turn_j == turn_i) & (c.j < c.i)),
+                     now + a.eta_j < turn_i)
+  return in_turn, in_turn & np.isfinite(turn_i) & j_first
 
 
 def merge_order(plan: RolloutPlan, state: StepState) -> Constraints:
@@ -352,18 +395,28 @@ def merge_order(plan: RolloutPlan, state: StepState) -> Constraints:
   follow = same & a.live & near & j_ahead & (
       diverge | (c.prio == 0) | ~(c.prio < 0) | committed_j)
   committed_i = (prog_i > 0) | (
-      (prog_i > -a.vi**2 / (2 * MERGE_COMMIT_DECEL)) & (a.vi > COMMIT_SPEED))
+      (prog_i > -np.minimum(a.vi**2 / (2 * MERGE_COMMIT_DECEL),
+                            a.vi * MERGE_COMMIT_TIME)) & (a.vi > COMMIT_SPEED))
   # Gap acceptance before a merge: judged by time, so a car still far back
   # on the main lane counts if it arrives soon after i.
-  approaching = (prog_i > MERGE_APPROACH) & (a.eta_j < MERGE_HORIZON) & (
+  approaching = (prog_i > np.minimum(MERGE_APPROACH,
+                                     -a.vi * MERGE_APPROACH_TIME)) & (
+      a.eta_j < MERGE_HORIZON) & (
       a.rj <= c.zj_out + CLEAR_MARGIN) & (a.ri <= c.zi_out)
   y = (same & ~diverge & a.live & approaching & ~j_ahead & (c.prio > 0) &
        ~committed_i & a.gap_accepted)
-  # Until i reaches the zone it need only be able to stop at its entry, so
-  # a car alongside is followed gradually, not braked for at once.
-  rel_gap = np.maximum(prog_j - prog_i - plan.length[c.j], -prog_i)
+  # A yielding agent slows to stop by the zone's end, not its entry: it
+  # may merge anywhere along the taper, and at speed a stop at the entry
+  # would brake hard for a car that will have passed long before.
+  y_stop = np.where(a.vi > MERGE_TAPER_SPEED, c.zi_out, c.zi_in)
+  # Until i reaches the zone it need only be able to stop at its entry (at
+  # speed, its end), so a car alongside is followed gradually, not braked
+  # for at once.
+  rel_gap = np.maximum(prog_j - prog_i - plan.length[c.j],
+                       np.where(a.vi > MERGE_TAPER_SPEED, c.zi_out - a.fi,
+                                -prog_i))
   return Constraints.concat([
-      Constraints.virtual_stops(c.i[y], (c.zi_in - YIELD_STOP_SHORT -
+      Constraints.virtual_stops(c.i[y], (y_stop - YIELD_STOP_SHORT -
                                          a.fi)[y], c.j[y]),
       Constraints(c.i[follow], rel_gap[follow], a.vj[follow], c.j[follow])])
 
@@ -399,7 +452,7 @@ def stop_signs(plan: RolloutPlan, state: StepState) -> Constraints:
   lines = plan.stop_signs
   if not len(lines.agent):
     return NO_CONSTRAINTS
-  hold = ~state.released
+  hold = ~np.isfinite(state.released_at)
   gap = lines.s - state.front[lines.agent]
   return Constraints.virtual_stops(lines.agent[hold],
                                    gap[hold] + VEHICLE_LINE_MARGIN,
@@ -412,10 +465,11 @@ def remember(plan: RolloutPlan, state: StepState) -> StepState:
   if not len(lines.agent):
     return state
   gap = lines.s - state.front[lines.agent]
-  released = state.released | (
-      (state.v[lines.agent] < STOP_SPEED) & (gap < STOP_REACH))
-  released |= gap < -LINE_TOLERANCE
-  return dataclasses.replace(state, released=released)
+  now = (((state.v[lines.agent] < STOP_SPEED) & (gap < STOP_REACH)) |
+         (gap < -LINE_TOLERANCE))
+  released_at = np.where(np.isfinite(state.released_at), state.released_at,
+                         np.where(now, float(state.t), np.inf))
+  return dataclasses.replace(state, released_at=released_at)
 
 
 def holds(plan: RolloutPlan, state: StepState) -> Constraints:

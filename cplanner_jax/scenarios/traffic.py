@@ -198,6 +198,9 @@ class Agent:
   decel: float = 2.5
   min_gap: float = 2.0
   t_gap: float = 3.0
+  # At a stop sign, others who stop within this time (s) after it go
+  # first (`behaviours._stop_turns`).
+  courtesy: float = 0.0
   xy: np.ndarray | None = None
   yaw: float = 0.0
   frozen: bool = False
@@ -360,7 +363,7 @@ def _plan(agents, road_map, moving, num_steps) -> behaviours.RolloutPlan:
       light_states=(np.stack([l.states for l in road_map.lights])
                     if road_map.lights else
                     np.zeros((0, num_steps), np.int64)),
-      stop_signs=stop_signs)
+      stop_signs=stop_signs, time_step=DT)
 
 
 def simulate(agents, road_map, num_steps: int, trace: int | None = None,
@@ -385,7 +388,7 @@ def simulate(agents, road_map, num_steps: int, trace: int | None = None,
       switches.setdefault(a.switch['step'], []).append((r, a.switch))
   s = np.array([a.s0 for a in ag], np.float64)
   v = np.array([a.v0 for a in ag], np.float64)
-  released = np.zeros(len(plan.stop_signs.agent), bool)
+  released_at = np.full(len(plan.stop_signs.agent), np.inf)
   n = len(moving)
   realised = np.zeros(n)
   s_hist = np.zeros((num_steps, n))
@@ -397,8 +400,8 @@ def simulate(agents, road_map, num_steps: int, trace: int | None = None,
           getattr(params, key)[r] = val
     s_hist[t], v_hist[t] = s, v
     state = behaviours.remember(
-        plan, behaviours.step_state(plan, params, t, s, v, released))
-    released = state.released
+        plan, behaviours.step_state(plan, params, t, s, v, released_at))
+    released_at = state.released_at
     parts = [b(plan, state) for b in behaviours_used]
     constraints = behaviours.Constraints.concat(parts)
     free = behaviours.free_road(state)

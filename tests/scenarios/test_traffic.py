@@ -219,3 +219,49 @@ def test_every_agent_finds_its_own_route_point_whatever_the_lengths():
   np.testing.assert_array_equal(state.lane_a,
                                 [lane_index[ids[1]] for ids in agents_lanes])
   np.testing.assert_allclose(state.sa, s - 20.0, atol=0.05)
+
+
+def _all_way_stop():
+  road_map = maps.intersection_map(
+      np.random.default_rng(0), arms=(0, 1, 2, 3), signalled=False,
+      num_steps=200, left_lanes={k: False for k in range(4)},
+      n_in={k: 1 for k in range(4)}, n_out={k: 1 for k in range(4)},
+      parking={k: False for k in range(4)})
+  return maps.finalize(road_map)
+
+
+def _straight_through(road_map, arm, line_gap, speed, **kw):
+  """A car going straight from `arm`, `line_gap` m before its stop line."""
+  (src, conn), = [(s, c) for (k, t, s), c in
+                  road_map.info['connectors'].items()
+                  if k == arm and t == 'straight']
+  lanes = road_map.lanes
+  route = traffic.route_from_lanes(lanes, [src, conn, lanes[conn].successors[0]])
+  return _agent(route, lanes[src].length - line_gap, speed, 10.0, **kw), (
+      lanes[src].length)
+
+
+def test_all_way_stop_first_to_stop_goes_first_unless_courteous():
+  """Two crossing cars at an all-way stop both stop at their lines; the one
+  that stopped first crosses first, unless it waves the other through
+  (`courtesy`) because that one stopped within its courtesy time."""
+  road_map = _all_way_stop()
+  order = {}
+  for courtesy in (0.0, 3.0):
+    first, line_a = _straight_through(road_map, 0, 15.0, 6.0,
+                                      courtesy=courtesy)
+    second, line_b = _straight_through(road_map, 1, 25.0, 6.0)
+    out = traffic.simulate([first, second], road_map, 200)
+    stop = [np.argmax((out.v[:, k] < behaviours.STOP_SPEED) &
+                      (out.s[:, k] > line - 4.0 - behaviours.STOP_REACH))
+            for k, line in ((0, line_a), (1, line_b))]
+    # Each comes to rest at its line; the first one about 2 s earlier.
+    assert 10 <= stop[1] - stop[0] <= 30, stop
+    enter = [np.argmax(out.s[:, k] + 2.25 > line + 8.0)
+             for k, line in ((0, line_a), (1, line_b))]
+    assert min(enter) > max(stop)
+    order[courtesy] = enter[0] < enter[1]
+    xy0, _ = first.route.at(out.s[:, 0])
+    xy1, _ = second.route.at(out.s[:, 1])
+    assert np.linalg.norm(xy0 - xy1, axis=-1).min() > 4.0
+  assert order == {0.0: True, 3.0: False}
