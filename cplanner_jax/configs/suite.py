@@ -14,7 +14,7 @@ import ml_collections
 def get_config() -> ml_collections.ConfigDict:
   config = ml_collections.ConfigDict()
   # Bump when generated data changes for the same arguments.
-  config.version = '2.0.0'
+  config.version = '2.1.0'
   # Family mix (relative weights; turns and interactions over-represented
   # compared with real logs because they are the hard cases).
   config.family_weights = ml_collections.ConfigDict({
@@ -29,6 +29,7 @@ def get_config() -> ml_collections.ConfigDict:
       'stop_sign': 1.5,
       'parked_street': 1.0,
       'crosswalk': 1.0,
+      'freeway_merge': 1.0,
   })
   # Default split sizes (scenarios) for `make`-style full generation.
   config.split_sizes = ml_collections.ConfigDict({

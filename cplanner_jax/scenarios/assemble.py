@@ -83,8 +83,11 @@ def roadgraph_polylines(road_map):
   next_id = max(road_map.lanes) + 1 if road_map.lanes else 1
   for lane_id in sorted(road_map.lanes):
     lane = road_map.lanes[lane_id]
-    if lane.kind == 'drive' and lane.in_map:
-      polys.append((MapType.LANE_SURFACE_STREET, lane_id, lane.xy))
+    if lane.kind != 'walk' and lane.in_map:
+      kind = (MapType.LANE_BIKE_LANE if lane.kind == 'bike' else
+              MapType.LANE_FREEWAY if lane.freeway else
+              MapType.LANE_SURFACE_STREET)
+      polys.append((kind, lane_id, lane.xy))
   for kind, xy in list(road_map.lines) + list(road_map.edges):
     polys.append((int(kind), next_id, xy))
     next_id += 1

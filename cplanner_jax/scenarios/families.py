@@ -28,7 +28,7 @@ CURRENT_STEP = WARMUP_STEPS + CURRENT_TIME_INDEX
 
 FAMILIES = ('unprotected_left', 'right_turn', 'u_turn', 'lead_brake',
             'cut_in', 'merge', 'pass_stopped', 'cruise', 'stop_sign',
-            'parked_street', 'crosswalk')
+            'parked_street', 'crosswalk', 'freeway_merge')
 
 # The expert's alternative decisions per family.
 MODES = {
@@ -43,6 +43,7 @@ MODES = {
     'stop_sign': ('go', 'yield'),
     'parked_street': ('creep', 'wait'),
     'crosswalk': ('go', 'yield'),
+    'freeway_merge': ('ahead', 'behind'),
 }
 # Gap-acceptance times of the two yield/go decisions (s).
 _T_GAP = {'go': 1.2, 'yield': 6.0, 'ahead': 1.0, 'behind': 5.0}
@@ -75,13 +76,34 @@ def _corridor_route(road_map, segs):
 RESIDENTIAL_SHARE = 0.4
 RESIDENTIAL_SPEED = (7.0, 11.0)
 ARTERIAL_SPEED = (11.0, 19.0)
+# Freeways: speed limits (m/s) and the on-ramp's taper into the outer lane
+# (m), long enough to merge at speed.
+FREEWAY_SPEED = (22.0, 30.0)
+FREEWAY_TAPER = (110.0, 160.0)
+# Freeway traffic (vehicles per 100 m of lane): sparser than the city's.
+FREEWAY_DENSITY = (2.0, 3.5)
+# Merging at speed: the gap acceptance (s) of each decision, and when the
+# key car reaches the taper after the SDC would (s). Drivers on a ramp take
+# shorter gaps than the city's, and a yielding SDC slots in right behind
+# the key car rather than waiting for a long gap in the stream.
+FREEWAY_T_GAP = {'ahead': 0.8, 'behind': 2.5}
+FREEWAY_KEY_DELAY = (1.2, 2.2)
+
+
+# The share of corridors with bike lanes (both sides), and how many
+# cyclists ride each.
+BIKE_LANE_SHARE = 0.35
+CYCLISTS_PER_BIKE_LANE = (0, 3)
+CYCLIST_SPEED = (3.5, 6.5)
 
 
 def _corridor_common(rng, *, n_fwd_range=(2, 4), merge=False, uturn=False,
                      median=None, curved=None, n_bwd=None, parking=None,
-                     lane_width=(3.4, 3.8), speed=None, crosswalk=False):
-  residential = bool(rng.random() < RESIDENTIAL_SHARE)
-  drawn = float(rng.uniform(*(RESIDENTIAL_SPEED if residential else
+                     lane_width=(3.4, 3.8), speed=None, crosswalk=False,
+                     bike=None, freeway=False):
+  residential = bool(rng.random() < RESIDENTIAL_SHARE) and not freeway
+  drawn = float(rng.uniform(*(FREEWAY_SPEED if freeway else
+                              RESIDENTIAL_SPEED if residential else
                               ARTERIAL_SPEED)))
   speed = drawn if speed is None else float(speed)
   curved = bool(rng.random() < 0.5) if curved is None else curved
@@ -93,12 +115,18 @@ def _corridor_common(rng, *, n_fwd_range=(2, 4), merge=False, uturn=False,
               else 0.0)
   if parking is None:
     parking = (bool(rng.random() < 0.8), bool(rng.random() < 0.7) and n_bwd > 0)
+  if bike is None:
+    bike = bool(rng.random() < BIKE_LANE_SHARE) and not merge
+  if freeway:
+    parking, bike = (False, False), False
   road_map = maps.corridor_map(
       rng, length=float(rng.uniform(420.0, 520.0)), curved=curved,
       n_fwd=n_fwd, n_bwd=n_bwd, lane_width=float(rng.uniform(*lane_width)),
       median_width=median_w, uturn=uturn, merge=merge, parking=parking,
       speed_limit=speed,
-      crosswalk=float(rng.uniform(0.45, 0.6)) if crosswalk else None)
+      crosswalk=float(rng.uniform(0.45, 0.6)) if crosswalk else None,
+      bike=(bike, bike), freeway=freeway,
+      merge_length=FREEWAY_TAPER if freeway else maps.MERGE_TAPER)
   return road_map, speed
 
 
@@ -108,14 +136,18 @@ def _corridor_background(rng, road_map, agents, occ, speed, density):
   outer = [l for _, _, l in corridor.fwd[-1]]
   if corridor.bwd:
     outer += [l for _, _, l in corridor.bwd[-1]]
+  # Cyclists keep to the bike lanes where there are some.
   agents_lib.spawn_background(rng, road_map, agents, occ, lanes,
                               density=density, speed=speed,
-                              cyclist_lanes=outer)
+                              cyclist_lanes=() if road_map.info['bike']
+                              else outer)
   # The corridor's start is in view behind the SDC: traffic keeps coming.
   agents_lib.spawn_entering(rng, road_map, agents,
                             [segs[0][2] for segs in corridor.fwd],
                             density=density, speed=speed,
                             horizon=NUM_STEPS * traffic.DT)
+  for lane_id in road_map.info['bike']:
+    _cyclists(rng, road_map, agents, lane_id)
   ref = corridor.ref
   right, left = road_map.info['edges_offsets']
   for side, (has, lateral) in enumerate(road_map.info['parking']):
@@ -124,11 +156,27 @@ def _corridor_background(rng, road_map, agents, occ, speed, density):
                               (0.0, polyline.arc_length(ref)[-1]),
                               heading_sign=1.0 if side == 0 else -1.0,
                               fill=float(rng.uniform(0.5, 0.9)))
-  for offs in (right - 2.0, left + 2.0):
+  # No one walks along a freeway.
+  sidewalks = () if road_map.lanes[lanes[0]].freeway else (right - 2.0,
+                                                           left + 2.0)
+  for offs in sidewalks:
     sidewalk = polyline.offset(ref, offs)
     agents_lib.sidewalk_walkers(rng, agents, sidewalk, int(rng.integers(1, 8)))
     agents_lib.standing_pedestrians(rng, agents, sidewalk,
                                     int(rng.integers(0, 4)))
+
+
+def _cyclists(rng, road_map, agents, lane_id):
+  """Cyclists riding a bike lane, at least 15 m apart."""
+  lane = road_map.lanes[lane_id]
+  route = agents_lib.lane_route(road_map, [lane_id])
+  count = int(rng.integers(*CYCLISTS_PER_BIKE_LANE))
+  starts = np.sort(rng.uniform(0.0, lane.length - 40.0, count))
+  for s in starts[np.concatenate([[True], np.diff(starts) > 15.0])[:count]
+                  if count else []]:
+    v = float(rng.uniform(*CYCLIST_SPEED))
+    agents.append(agents_lib.vehicle(rng, route, float(s), v, v,
+                                     kind='cyclist'))
 
 
 def _lane_s_at(road_map, segs, station):
@@ -397,9 +445,16 @@ def pass_stopped(rng, mode):
   return Scene(road_map, agents, [1])
 
 
-def merge(rng, mode):
-  road_map, speed = _corridor_common(rng, n_fwd_range=(1, 2), merge=True,
-                                     curved=False)
+def merge(rng, mode, freeway=False):
+  """The SDC's lane ends in a taper: it merges `ahead` of the key car in
+  the lane beside, or `behind` it."""
+  if freeway:
+    road_map, speed = _corridor_common(
+        rng, n_fwd_range=(2, 3), merge=True, curved=False, median=True,
+        n_bwd=int(rng.integers(2, 4)), lane_width=(3.6, 3.8), freeway=True)
+  else:
+    road_map, speed = _corridor_common(rng, n_fwd_range=(1, 2), merge=True,
+                                       curved=False)
   agents, occ = [], agents_lib.Occupancy()
   info = road_map.info['merge']
   corridor = road_map.info['corridor']
@@ -408,17 +463,27 @@ def merge(rng, mode):
                                                     info['target_lane']])
   merge_s = road_map.lanes[info['drop_lane']].s[info['start']]
   v0 = float(speed * rng.uniform(0.7, 0.9))
-  # At the current frame the SDC is still 2-5 s from the taper, free to
-  # merge ahead of or behind the key car.
-  s0 = merge_s - v0 * float(rng.uniform(5.5, 8.0))
+  # At the current frame the SDC is still 2-5 s from the taper (on a
+  # freeway 1.5-3.5 s, the taper being longer), free to merge ahead of or
+  # behind the key car.
+  s0 = merge_s - v0 * float(rng.uniform(*((4.5, 6.5) if freeway else
+                                          (5.5, 8.0))))
+  t_gap = (FREEWAY_T_GAP if freeway else _T_GAP)[mode]
   sdc = _sdc(rng, route, max(s0, 10.0), v0, speed,
-             switch={'step': CURRENT_STEP, 't_gap': _T_GAP[mode]},
-             t_gap=3.0)
+             switch={'step': CURRENT_STEP, 't_gap': t_gap},
+             t_gap=FREEWAY_T_GAP['behind'] if freeway else 3.0)
   agents.append(sdc)
   _register(occ, route, sdc.s0, sdc, back=10.0, front=20.0)
   main_route = _corridor_route(road_map, target_segs)
   _corridor_background(rng, road_map, agents, occ, speed,
-                       density=float(rng.uniform(2.5, 5.0)))
+                       density=float(rng.uniform(*(
+                           FREEWAY_DENSITY if freeway else (2.5, 5.0)))))
+  if freeway:
+    # The SDC leads on the ramp: a ramp car ahead that found no gap at
+    # speed would stand at the taper's end, and hold the SDC there too.
+    agents[:] = [a for a in agents if a.role != 'background' or
+                 a.route is None or a.route.lane1[0] != info['drop_lane'] or
+                 a.s0 < sdc.s0]
   maps.finalize(road_map)
   interest = []
   upstream = [seg for seg in target_segs if seg[1] == info['end']][0][2]
@@ -426,8 +491,15 @@ def merge(rng, mode):
               and c.lane_b == upstream]
   if conflict:
     _place_timed_key(rng, road_map, agents, conflict[0], main_route, speed,
-                     interest, v_factor=(0.75, 0.95))
+                     interest, v_factor=(0.75, 0.95),
+                     delta=FREEWAY_KEY_DELAY if freeway else (1.5, 3.5))
   return Scene(road_map, agents, interest)
+
+
+def freeway_merge(rng, mode):
+  """An on-ramp joining a divided freeway at 22-30 m/s: `merge` at
+  speed, freeway lanes (WOMD type 1), no parking or pedestrians."""
+  return merge(rng, mode, freeway=True)
 
 
 def u_turn(rng, mode):
@@ -545,7 +617,7 @@ def parked_street(rng, mode):
   the van until it has passed."""
   road_map, speed = _corridor_common(
       rng, n_fwd_range=(1, 1), n_bwd=1, median=False, parking=(True, True),
-      lane_width=(3.3, 3.6), speed=float(rng.uniform(7.0, 10.0)))
+      lane_width=(3.3, 3.6), speed=float(rng.uniform(7.0, 10.0)), bike=False)
   agents, occ = [], agents_lib.Occupancy()
   corridor = road_map.info['corridor']
   w = corridor.lane_width
@@ -749,12 +821,23 @@ STOP_SIGN_WAITING = 0.5
 STOP_SIGN_WAIT_UNTIL = (CURRENT_STEP - 5, CURRENT_STEP + 10)
 
 
+# All-way stops: their share of stop-sign scenes; how long a yielding SDC
+# waits after its own stop for others to stop and go first (s); when the
+# key cross car stops after the SDC (s, inside that time).
+ALL_WAY_SHARE = 0.5
+ALL_WAY_COURTESY = 3.0
+ALL_WAY_KEY_DELAY = (0.5, 2.0)
+# Free runs to time the key car's stop to within 1.5 steps.
+KEY_TIMING_RUNS = 9
+
+
 def stop_sign(rng, mode):
-  """A two-way stop: the SDC (straight or left) stops at its sign, then
-  must find its turn in the cross traffic, which has right of way; a cross
-  car arrives just after the SDC could go: `go` before it, or `yield` and
-  follow it. (At an all-way stop every car halts, so arrival order, not a
-  gap, decides, and the key car's timing would not.)"""
+  """A two-way stop (or, in `ALL_WAY_SHARE` of scenes, an all-way one):
+  the SDC (straight or left) stops at its sign, then must find its turn in
+  the cross traffic, which has right of way; a cross car arrives just after
+  the SDC could go: `go` before it, or `yield` and follow it."""
+  if rng.random() < ALL_WAY_SHARE:
+    return _all_way_stop(rng, mode)
   arms = (0, 1, 2, 3)
   road_map = maps.intersection_map(
       rng, arms=arms, signalled=False, num_steps=NUM_STEPS,
@@ -773,6 +856,88 @@ def stop_sign(rng, mode):
                         key_arm=key_arm, key_turn='straight', start=start)
 
 
+def _all_way_stop(rng, mode):
+  """Every car stops at its sign, and they go in the order they stopped
+  (`behaviours._stop_turns`). The key cross car stops just after the SDC:
+  the `go` SDC takes its turn first; the `yield` SDC waves it through (its
+  courtesy), then goes."""
+  road_map = maps.intersection_map(
+      rng, arms=(0, 1, 2, 3), signalled=False, num_steps=NUM_STEPS,
+      speed_limit=float(rng.uniform(8.0, 12.0)))
+  turn = str(rng.choice(['straight', 'left']))
+  key_arm = int(rng.choice([1, 3]))
+  # It comes to rest at its line about when the log's current frame is,
+  # so that its turn (the decision) comes after it.
+  v0 = float(rng.uniform(3.0, 5.5))
+  start = (v0, v0 * float(rng.uniform(1.4, 1.9)) + float(rng.uniform(2.0, 3.0)),
+           None)
+  courtesy = ALL_WAY_COURTESY if mode == 'yield' else 0.0
+  scene = _junction_turn(rng, road_map, mode, arm=0, turn=turn, key_arm=None,
+                         key_turn='straight', start=start,
+                         switch={'courtesy': courtesy})
+  _place_stopping_key(rng, road_map, scene.agents, scene.interest, arm=0,
+                      turn=turn, key_arm=key_arm)
+  return scene
+
+
+def _stop_step(rollout, agent, row, line_s):
+  """The first step `agent` (column `row`) is at rest at its stop line at
+  arc length `line_s` (the release rule of `behaviours.remember`), or None."""
+  front = rollout.s[:, row] + agent.length / 2
+  at_rest = np.nonzero((rollout.v[:, row] < behaviours.STOP_SPEED) &
+                       (line_s - front < behaviours.STOP_REACH))[0]
+  return int(at_rest[0]) if len(at_rest) else None
+
+
+def _place_stopping_key(rng, road_map, agents, interest, *, arm, turn,
+                        key_arm):
+  """Adds a key car going straight from `key_arm` whose path crosses the
+  SDC's (its `turn` from `arm`), timed to stop at its sign `ALL_WAY_KEY_DELAY` after the SDC stops
+  at its own (in the mode-neutral rollout, so the history stays shared)."""
+  lanes = road_map.lanes
+  sdc = agents[0]
+  ranges = sdc.route.lane_ranges()
+  src, conn = _connector(road_map, arm, turn)
+  neutral = _neutral_rollout(road_map, agents)
+  sdc_stop = _stop_step(neutral, sdc, 0, ranges[src][0] + lanes[src].length)
+  through = [c for (k, t, s), c in road_map.info['connectors'].items()
+             if k == key_arm and t == 'straight']
+  conflict = [c for c in road_map.conflicts if c.lane_a == conn and
+              c.lane_b in through]
+  if sdc_stop is None or not conflict:
+    return
+  kc = conflict[0].lane_b
+  ksrc = [s for (k, t, s), c in road_map.info['connectors'].items()
+          if c == kc][0]
+  key_route = traffic.route_from_lanes(lanes, [ksrc, kc, lanes[kc].successors[0]])
+  speed = float(lanes[ksrc].speed_limit)
+  v_key = float(speed * rng.uniform(0.8, 1.0))
+  line = key_route.lane_ranges()[ksrc][0] + lanes[ksrc].length
+  target = sdc_stop + float(rng.uniform(*ALL_WAY_KEY_DELAY)) / traffic.DT
+  # Its start is found by bisection on free runs of it alone: the nearer
+  # the line it starts, the sooner it stops (too near, it cannot stop).
+  key = agents_lib.vehicle(rng, key_route, 2.0, v_key, v_key, role='key')
+  far, near = 2.0, line - 5.0
+  for _ in range(KEY_TIMING_RUNS):
+    key.s0 = (far + near) / 2
+    trial = traffic.simulate([key], road_map, int(target) + 60)
+    stop = _stop_step(trial, key, 0, line)
+    if stop is not None and abs(stop - target) <= 1.5:
+      break
+    # No stop: it ran past its line (too near), or not yet reached it.
+    passed = trial.s[-1, 0] + key.length / 2 > line
+    if (stop is None and passed) or (stop is not None and stop < target):
+      near = key.s0
+    else:
+      far = key.s0
+  else:
+    return
+  agents[:] = _clear_key_lane(agents, key_route, key.s0,
+                              key.s0 - v_key * 3.0 - 5.0)
+  agents.append(key)
+  interest.append(len(agents) - 1)
+
+
 def _connector(road_map, arm, turn, lane=None):
   for (k, t, src), cid in road_map.info['connectors'].items():
     if k == arm and t == turn and (lane is None or src == lane):
@@ -781,13 +946,15 @@ def _connector(road_map, arm, turn, lane=None):
 
 
 def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
-                   start=None, clear_steps=90, approach_t_gap=3.0):
+                   start=None, clear_steps=90, approach_t_gap=3.0,
+                   switch=None):
   """`start`: the SDC's (speed, distance to its stop line, step until
   which it waits at the line or None), instead of the default approach.
   `clear_steps`: how long after the current frame the SDC's conflict zones
   are kept clear of background streams (to the log's end: a comfortable
   SDC that slowed early for a stream found no gap in it).
-  `approach_t_gap`: the SDC's gap acceptance until its decision."""
+  `approach_t_gap`: the SDC's gap acceptance until its decision.
+  `switch`: more of the SDC's parameters its decision changes."""
   maps.finalize(road_map)
   info = road_map.info
   lanes = road_map.lanes
@@ -807,7 +974,8 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
   s0 = lanes[src].length - d_stop
   speed = float(lanes[src].speed_limit)
   sdc = _sdc(rng, route, s0, v0, speed,
-             switch={'step': CURRENT_STEP, 't_gap': _T_GAP[mode]},
+             switch={'step': CURRENT_STEP, 't_gap': _T_GAP[mode],
+                     **(switch or {})},
              t_gap=approach_t_gap)
   if wait_until is not None:
     sdc.hold = (_rest_line(sdc), 0, wait_until)
@@ -990,6 +1158,16 @@ def _place_timed_key(rng, road_map, agents, conflict, key_route, speed,
     return
   key = agents_lib.vehicle(rng, key_route, key_s, v_key, v_key, role='key')
   f_s = key_s - v_key * follow_gap - 5.0
+  agents[:] = _clear_key_lane(agents, key_route, key_s, f_s)
+  agents.append(key)
+  interest.append(len(agents) - 1)
+  if f_s > 2.0:
+    agents.append(agents_lib.vehicle(rng, key_route, f_s, v_key, v_key))
+
+
+def _clear_key_lane(agents, key_route, key_s, back_s):
+  """The agents less the background ones starting on the key's route
+  between `back_s` (less a margin) and a margin ahead of `key_s`."""
   keep = []
   for a in agents:
     if a.route is not None and a.role == 'background':
@@ -999,14 +1177,10 @@ def _place_timed_key(rng, road_map, agents, conflict, key_route, speed,
       pos = key_route.lane_ranges().get(lane)
       if pos is not None:
         s_on_key = pos[0] + a.route.lane1_s[i]
-        if f_s - 12.0 < s_on_key < key_s + 25.0:
+        if back_s - 12.0 < s_on_key < key_s + 25.0:
           continue
     keep.append(a)
-  agents[:] = keep
-  agents.append(key)
-  interest.append(len(agents) - 1)
-  if f_s > 2.0:
-    agents.append(agents_lib.vehicle(rng, key_route, f_s, v_key, v_key))
+  return keep
 
 
 BUILDERS = {
@@ -1021,6 +1195,7 @@ BUILDERS = {
     'stop_sign': stop_sign,
     'parked_street': parked_street,
     'crosswalk': crosswalk,
+    'freeway_merge': freeway_merge,
 }
 
 

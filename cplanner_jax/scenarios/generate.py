@@ -80,7 +80,8 @@ def scenario_rngs(version: str, split: str, seed: int, index: int,
 FAMILY_CODES = {'unprotected_left': 'ul', 'right_turn': 'rt', 'u_turn': 'ut',
                 'lead_brake': 'lb', 'cut_in': 'ci', 'merge': 'mg',
                 'pass_stopped': 'ps', 'cruise': 'cr', 'stop_sign': 'ss',
-                'parked_street': 'pk', 'crosswalk': 'cw'}
+                'parked_street': 'pk', 'crosswalk': 'cw',
+                'freeway_merge': 'fm'}
 
 
 def scenario_id(split: str, seed: int, index: int, family: str) -> str:

@@ -29,7 +29,9 @@ class Lane:
   Attributes:
     id: roadgraph polyline id (unique within the map).
     xy: `[P, 2]` points in driving order.
-    kind: 'drive' (vehicles) or 'walk' (pedestrian paths, not in the map).
+    kind: 'drive' (vehicles), 'bike' (a bike lane: cyclists; it runs
+      beside the drive lanes and conflicts only with walkways) or 'walk'
+      (pedestrian paths, not in the map).
     successors: ids of the lanes that continue this one.
     priority: right of way inside conflict zones (higher goes first; equal
       priority means first come, first served).
@@ -37,7 +39,9 @@ class Lane:
     light: index of the traffic light at the lane's end (its stop line), -1.
     stop_sign: whether vehicles must stop at the lane's end.
     turn: 'straight', 'left', 'right' or 'uturn' (connectors), for routing.
-    in_map: whether the lane is written into the roadgraph (type 2).
+    in_map: whether the lane is written into the roadgraph (type 2, or 1
+      with `freeway`; bike lanes type 3).
+    freeway: a freeway lane.
   """
 
   id: int
@@ -50,6 +54,7 @@ class Lane:
   stop_sign: bool = False
   turn: str = 'straight'
   in_map: bool = True
+  freeway: bool = False
 
   def __post_init__(self):
     self.s = polyline.arc_length(self.xy)
@@ -107,7 +112,8 @@ def find_conflicts(lanes: dict[int, Lane]) -> list[Conflict]:
       lb = lanes[b]
       if b in la.successors or a in lb.successors:
         continue
-      if la.kind == 'walk' and lb.kind == 'walk':
+      if la.kind == lb.kind == 'walk' or {la.kind, lb.kind} == {
+          'bike', 'drive'}:
         continue
       dc = np.linalg.norm(coarse[n][:, None] - coarse[m][None], axis=-1)
       near_pairs = np.argwhere(dc < radius)

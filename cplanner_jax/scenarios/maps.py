@@ -220,14 +220,28 @@ class Corridor:
 
 # A mid-block crosswalk's width along the road (m).
 CROSSWALK_WIDTH = 4.0
+# A bike lane's width (m), between the outer lane and the kerb or the
+# parking strip, and its cyclists' speed limit (m/s).
+BIKE_LANE_WIDTH = 1.6
+# A lane drop's taper length (m).
+MERGE_TAPER = (50.0, 70.0)
+BIKE_SPEED_LIMIT = 7.0
 
 
 def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
                  lane_width=3.6, median_width=0.0, uturn=False, merge=False,
-                 parking=(False, False), speed_limit=13.0, crosswalk=None):
+                 parking=(False, False), speed_limit=13.0, crosswalk=None,
+                 bike=(False, False), freeway=False,
+                 merge_length=MERGE_TAPER):
   """A multi-lane road. See the module docstring.
 
-  Returns a `RoadMap` whose `info` has 'corridor' (a `Corridor`) and, with
+  `bike`: a bike lane outside the outer forward (backward) lane, inside
+  any parking strip (not with `merge`). `freeway`: its lanes are written
+  as freeway lanes (WOMD type 1). `merge_length`: the lane drop's taper
+  length range (m).
+
+  Returns a `RoadMap` whose `info` has 'corridor' (a `Corridor`), 'bike'
+  (the bike lanes' ids) and, with
   `uturn`, 'uturn' (connector lane id, station) and, with `merge`, 'merge'
   (drop lane id, station range), and with `crosswalk` (a fraction of the
   length) a mid-block crosswalk there, 'crosswalk' (station, walkway ids
@@ -239,6 +253,12 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
   w = lane_width
   m2 = median_width / 2 if n_bwd else 0.0
   shoulder = [2.6 if p else float(rng.uniform(0.3, 0.8)) for p in parking]
+  if merge and bike[0]:
+    raise ValueError('corridor_map: a bike lane along a lane drop (merge) '
+                     'is not modelled')
+  bike = (bike[0], bike[1] and n_bwd > 0)
+  bike_w = [BIKE_LANE_WIDTH if b else 0.0 for b in bike]
+  shoulder = [s + b for s, b in zip(shoulder, bike_w)]
   n_f_total = n_fwd + (1 if merge else 0)
   station = np.arange(num)
   fwd_offset = [np.full(num, -(m2 + w / 2 + i * w)) for i in range(n_f_total)]
@@ -248,7 +268,7 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
   # Lane drop: the outermost forward lane tapers into its neighbour.
   if merge:
     i_ds = int(num * rng.uniform(0.45, 0.55))
-    i_de = i_ds + int(rng.uniform(50.0, 70.0) / _SPACING)
+    i_de = i_ds + int(rng.uniform(*merge_length) / _SPACING)
     blend = _smoothstep((station - i_ds) / (i_de - i_ds))
     fwd_offset[-1] = fwd_offset[-1] + blend * w
     right_edge = right_edge + blend * w
@@ -268,6 +288,7 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
 
   def add_lane(xy, **kw):
     lane_id = ids()
+    kw.setdefault('freeway', freeway)
     lanes[lane_id] = lane_graph.Lane(lane_id, xy, speed_limit=speed_limit, **kw)
     return lane_id
 
@@ -300,6 +321,16 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
     for (_, _, l0), (_, _, l1) in zip(segs[:-1], segs[1:]):
       lanes[l0].successors.append(l1)
     bwd.append(segs)
+  bike_lanes = []
+  if bike[0]:
+    xy = polyline.offset(ref, -(m2 + n_f_total * w + bike_w[0] / 2))
+    bike_lanes.append(add_lane(xy, kind='bike', freeway=False))
+  if bike[1]:
+    xy = polyline.offset(ref, m2 + n_bwd * w + bike_w[1] / 2)[::-1].copy()
+    bike_lanes.append(add_lane(xy, kind='bike', freeway=False))
+  for lane_id in bike_lanes:
+    lanes[lane_id].speed_limit = BIKE_SPEED_LIMIT
+  info['bike'] = bike_lanes
   if merge:
     drop = fwd[-1][0][2]
     lanes[drop].priority = 0
@@ -369,6 +400,10 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
     sign = -1 if side == 0 else 1
     lines.append((MapType.ROAD_LINE_SOLID_SINGLE_WHITE,
                   polyline.offset(ref, lanes_off + sign * w / 2)))
+    if bike[side] and parking[side]:
+      lines.append((MapType.ROAD_LINE_SOLID_SINGLE_WHITE,
+                    polyline.offset(ref, lanes_off + sign * (w / 2 +
+                                                             bike_w[side]))))
   crosswalks = []
   if crosswalk is not None:
     i_c = int(num * crosswalk)

@@ -3,9 +3,10 @@
     python -m cplanner_jax.visualize.render_families --out docs/scenarios
 
 Each picture shows the roadgraph by type (road edges black, medians brown,
-lane centres dashed grey, lines white/yellow, crosswalks blue, stop signs
-red dots), objects at the current frame as boxes (SDC red, key actors with a
-yellow outline) and the logged future paths (SDC thick red).
+lane centres dashed grey, bike lanes dotted green, lines white/yellow,
+crosswalks blue, stop signs red dots), objects at the current frame as boxes
+(SDC red, key actors with a yellow outline) and the logged future paths (SDC
+thick red).
 """
 
 import argparse

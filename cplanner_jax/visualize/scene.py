@@ -21,6 +21,7 @@ from cplanner_jax.data.datatypes import MapType, ObjectType  # noqa: E402
 # (colour, linewidth, linestyle) per roadgraph type group.
 _STYLE = {
     'lane': ('#b0b0b0', 0.6, (0, (4, 3))),
+    'bike_lane': ('#8fd18f', 0.8, (0, (1, 2))),
     'white': ('#f0f0f0', 0.9, '-'),
     'broken_white': ('#f0f0f0', 0.8, (0, (3, 4))),
     'yellow': ('#e8b400', 1.0, '-'),
@@ -35,7 +36,10 @@ _SDC_COLOUR = '#d62728'
 
 
 def _group(kind: int) -> str:
-  if kind in (0, 1, 2, 3):
+  if kind == MapType.LANE_BIKE_LANE:
+    return 'bike_lane'
+  if kind in (MapType.LANE_UNDEFINED, MapType.LANE_FREEWAY,
+              MapType.LANE_SURFACE_STREET):
     return 'lane'
   if kind in (MapType.ROAD_LINE_BROKEN_SINGLE_WHITE,):
     return 'broken_white'

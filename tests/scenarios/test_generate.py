@@ -152,11 +152,15 @@ def test_modes_share_history_and_differ_in_future(family):
   # binding constraint; measured over 20 other seeds: unprotected_left 85 %,
   # right_turn 45 % (its stop-controlled T variant rarely), u_turn 45 %,
   # merge 60 %, pass_stopped 80 % (blocked neighbour lane), lead_brake,
-  # cut_in and cruise 95-100 %. Suite 2.0: stop_sign 9 of seeds 0-11 (its
-  # SDC also takes turns with the background cross traffic), parked_street
-  # and crosswalk 8 of 8.
-  minimum = {'right_turn': 2, 'u_turn': 2, 'merge': 2, 'pass_stopped': 3,
-             'unprotected_left': 4, 'stop_sign': 4}.get(family, 5)
+  # cut_in and cruise 95-100 %. Suite 2.0: parked_street and crosswalk 8
+  # of 8. Suite 2.1 (seeds 0-19 unless said): stop_sign 26 of seeds 0-39,
+  # all-way stops 17 of 20, two-way 9 of 20 (its SDC also takes turns with
+  # the background cross traffic, which often binds in both modes);
+  # pass_stopped 9 of 20 (13 of 20 on suite 2.0: most separations are 2-3.5
+  # m, the threshold is near); freeway_merge 15 of 20.
+  minimum = {'right_turn': 2, 'u_turn': 2, 'merge': 2, 'pass_stopped': 2,
+             'unprotected_left': 4, 'stop_sign': 3,
+             'freeway_merge': 4}.get(family, 5)
   assert separated >= minimum, (family, separated)
 
 

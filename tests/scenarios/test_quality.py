@@ -70,6 +70,7 @@ def test_every_family_and_mode_occurs(generated_suite):
 def test_scene_contents_look_like_womd(generated_scenarios):
   counts = collections.Counter()
   objects, valid_now, sdc_speed, late, early_leave = [], [], [], 0, 0
+  lane_types = collections.Counter()
   for s in generated_scenarios:
     valid = np.asarray(s.log_trajectory.valid)
     present = valid.any(1)
@@ -86,14 +87,21 @@ def test_scene_contents_look_like_womd(generated_scenarios):
     rg = s.roadgraph_points
     edge = np.asarray(rg.is_road_edge)
     assert edge.sum() > 500
-    assert ((np.asarray(rg.types) == datatypes.MapType.LANE_SURFACE_STREET) &
-            np.asarray(rg.valid)).sum() > 300
+    lane = np.isin(np.asarray(rg.types), (datatypes.MapType.LANE_FREEWAY,
+                                          datatypes.MapType.LANE_SURFACE_STREET))
+    assert (lane & np.asarray(rg.valid)).sum() > 300
+    lane_types.update(set(np.asarray(rg.types)[np.asarray(rg.valid)].tolist())
+                      & {datatypes.MapType.LANE_FREEWAY,
+                         datatypes.MapType.LANE_BIKE_LANE})
+  # Freeways and bike lanes as in WOMD (12 % and 8 % of its lanes).
+  assert lane_types[datatypes.MapType.LANE_FREEWAY] >= 0.02 * len(objects)
+  assert lane_types[datatypes.MapType.LANE_BIKE_LANE] >= 0.05 * len(objects)
   total = sum(counts.values())
   assert counts[1] / total > 0.6                 # mostly vehicles
   assert counts[2] > 0 and counts[3] > 0         # some pedestrians, cyclists
   assert 20 <= np.mean(objects) <= 128
   assert np.mean(valid_now) >= 15
-  assert 0.0 <= min(sdc_speed) and max(sdc_speed) <= 25.0
+  assert 0.0 <= min(sdc_speed) and max(sdc_speed) <= 35.0  # freeways
   assert np.mean(sdc_speed) > 4.0
   assert late > 0 and early_leave > 0            # objects enter and leave view
 
