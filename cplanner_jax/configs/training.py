@@ -84,6 +84,12 @@ def get_config(kind: str = 'consistency',
   config.ema_decay = 0.999
   # loss='distill': a diffusion_planner workdir or checkpoint (the teacher).
   config.teacher_checkpoint = ''
+  # loss='distill': the student starts from the teacher's weights, as in
+  # consistency distillation (Song et al. 2023): its network F is the
+  # teacher's, so at step 0 the student is about the teacher's one-step
+  # denoiser. Needs the student's time feature to be the teacher's
+  # (generative.schedule.time_scale = generative.edm.c_noise_scale).
+  config.init_from_teacher = True
 
   # Closed-loop validation inside training: the evaluator's batch rollout
   # on a fixed shard, driven by the EMA parameters.

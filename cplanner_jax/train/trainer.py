@@ -125,6 +125,35 @@ def check_config(config: ml_collections.ConfigDict) -> None:
                      f'multiple of the {num_devices} devices')
 
 
+def _check_student_fits(student, generative_config, teacher, teacher_params,
+                        teacher_config, tokenizer) -> None:
+  """Raises ValueError, naming the fields, unless the distilled student
+  can start from the teacher's weights: the same parameter shapes, and the
+  teacher's time feature."""
+  observation = example_observation((1,), tokenizer)
+  shapes = jax.eval_shape(lambda: student.init(jax.random.PRNGKey(0),
+                                               observation))['params']
+  ours = jax.tree.map(lambda x: x.shape, shapes)
+  theirs = jax.tree.map(lambda x: tuple(x.shape), teacher_params)
+  if jax.tree.structure(ours) != jax.tree.structure(theirs) or (
+      jax.tree.leaves(ours) != jax.tree.leaves(theirs)):
+    raise ValueError('config.init_from_teacher: the student planner '
+                     '(config.planner) and the teacher '
+                     f'(config.teacher_checkpoint, size '
+                     f'{teacher_config.planner.size!r}) differ in their '
+                     'parameters; give them the same size, or set '
+                     'config.init_from_teacher=False')
+  time_scale = generative_config.consistency.schedule.time_scale
+  c_noise = float(teacher_config.generative.edm.c_noise_scale)
+  if time_scale != c_noise:
+    raise ValueError(
+        'config.init_from_teacher: the student feeds its network '
+        f'generative.schedule.time_scale={time_scale} x ln t, the teacher '
+        f'generative.edm.c_noise_scale={c_noise} x ln sigma; set '
+        f'--config.generative.schedule.time_scale={c_noise} (or '
+        'config.init_from_teacher=False)')
+
+
 class Trainer:
   """The pieces of one run (built once; `train` drives them)."""
 
@@ -146,13 +175,16 @@ class Trainer:
       if not config.teacher_checkpoint:
         raise ValueError("loss='distill' needs config.teacher_checkpoint "
                          '(a trained diffusion_planner workdir)')
-      teacher, teacher_params, _ = ckpt.load_planner(
+      teacher, teacher_params, teacher_config = ckpt.load_planner(
           config.teacher_checkpoint, 'config.teacher_checkpoint')
       if teacher.kind != 'diffusion':
         raise ValueError(f'config.teacher_checkpoint='
                          f'{config.teacher_checkpoint!r} holds a '
                          f'{teacher.kind!r} planner; distillation needs a '
                          'diffusion one')
+      if config.init_from_teacher:
+        _check_student_fits(self.planner, self.generative, teacher,
+                            teacher_params, teacher_config, self.tokenizer)
       self.teacher = (teacher, sharding.replicate(teacher_params, self.mesh))
     self.step_fn = self._make_step()
 
@@ -166,6 +198,8 @@ class Trainer:
     def init(rng):
       k_init, k_run = jax.random.split(rng)
       params = self.planner.init(k_init, observation)['params']
+      if self.teacher is not None and self.config.init_from_teacher:
+        params = jax.tree.map(jnp.copy, self.teacher[1])
       # The EMA starts as a copy: the step donates the state, and two
       # leaves sharing one buffer cannot both be donated.
       return TrainState(step=jnp.int32(0), params=params,
