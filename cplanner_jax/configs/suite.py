@@ -14,7 +14,7 @@ import ml_collections
 def get_config() -> ml_collections.ConfigDict:
   config = ml_collections.ConfigDict()
   # Bump when generated data changes for the same arguments.
-  config.version = '2.1.0'
+  config.version = '2.2.0'
   # Family mix (relative weights; turns and interactions over-represented
   # compared with real logs because they are the hard cases).
   config.family_weights = ml_collections.ConfigDict({

@@ -54,7 +54,11 @@ def random_route(rng, road_map, start_lane, min_length=260.0, avoid=()):
            if l not in avoid and road_map.lanes[l].kind == 'drive']
     if not nxt:
       break
-    choice = nxt[int(rng.integers(len(nxt)))]
+    weights = np.array([road_map.lanes[l].route_weight for l in nxt])
+    if np.all(weights == weights[0]):
+      choice = nxt[int(rng.integers(len(nxt)))]
+    else:
+      choice = nxt[int(rng.choice(len(nxt), p=weights / weights.sum()))]
     if choice in seq:
       break
     seq.append(choice)
@@ -75,17 +79,29 @@ def lane_route(road_map, lane_ids):
 
 
 class Occupancy:
-  """Initial positions per lane, so that spawns keep safe gaps."""
+  """Initial positions per lane, so that spawns keep safe gaps.
 
-  def __init__(self):
+  `chains` {lane id: (chain, offset)} places the segments of one lane (a
+  corridor lane split at junctions) on one line, so that gaps and
+  reservations carry across segment ends; other lanes are their own chain.
+  """
+
+  def __init__(self, chains=None):
+    self.chains = chains or {}
     self.by_lane = {}
 
+  def _on_chain(self, lane, s):
+    chain, offset = self.chains.get(lane, (lane, 0.0))
+    return chain, offset + s
+
   def add(self, lane, s, half_length, margin_back=0.0, margin_front=0.0):
-    self.by_lane.setdefault(lane, []).append(
+    chain, s = self._on_chain(lane, s)
+    self.by_lane.setdefault(chain, []).append(
         (s - half_length - margin_back, s + half_length + margin_front))
 
   def free(self, lane, s, half_length, gap):
-    for a, b in self.by_lane.get(lane, []):
+    chain, s = self._on_chain(lane, s)
+    for a, b in self.by_lane.get(chain, []):
       if s + half_length + gap > a and s - half_length - gap < b:
         return False
     return True
@@ -115,7 +131,10 @@ def spawn_background(rng, road_map, agents, occupancy, lanes, *, density,
       # settles during the warm-up.
       gap = 2.5 + v_des * agent.headway * 0.6
       if occupancy.free(lane_id, s, half, gap):
-        agent.v0 = float(v_des * rng.uniform(0.75, 1.0))
+        # No faster than the route allows there (a car spawned just before
+        # a turn is already slowing for it).
+        agent.v0 = float(min(v_des * rng.uniform(0.75, 1.0), np.interp(
+            s, route.s, route.speed_limits(road_map.lanes))))
         agents.append(agent)
         occupancy.add(lane_id, s, half)
       spacing = 100.0 / max(density, 1e-3)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cplanner_jax.data import datatypes
+from cplanner_jax.data import _assemble, datatypes
 from cplanner_jax.data.datatypes import (CURRENT_TIME_INDEX, MapType,
                                          NUM_FRAMES, ObjectType, PaddingConfig,
                                          TIME_STEP_MICROS)
@@ -23,26 +23,31 @@ _TYPES = {'vehicle': ObjectType.VEHICLE, 'pedestrian': ObjectType.PEDESTRIAN,
 
 
 def rollout_scene(scene: families.Scene) -> traffic.Rollout:
-  """Simulates the scene; lane changes are placed by a first pass.
-
-  A lane change requested at a step starts where the agent is at that step
-  in the first pass; the second pass is identical up to that point.
-  """
+  """Simulates the scene; each lane change starts where its agent is at its
+  step, and changes the agent's route from that step on (`simulate`'s
+  `route_changes`), so the rollout before it is the one without it. The
+  agents keep their changed routes (the log is drawn along them)."""
   agents = scene.agents
-  changes = [i for i, a in enumerate(agents)
-             if a.lane_change and a.route is not None]
-  if not changes:
-    return traffic.simulate(agents, scene.road_map, families.NUM_STEPS)
-  # The rollout is causal: the first pass need only reach the last start.
-  last = max(agents[i].lane_change['step'] for i in changes)
-  first = traffic.simulate(agents, scene.road_map, last + 1)
-  for i in changes:
+  pending = sorted((a.lane_change['step'], i) for i, a in enumerate(agents)
+                   if a.lane_change and a.route is not None)
+  changes = {}
+  # In step order: each start is found in a rollout that has the earlier
+  # changes, which the rollout is causal enough to reach only so far.
+  for step, i in pending:
+    before = (None if 'route' in agents[i].lane_change else
+              traffic.simulate(agents, scene.road_map, step + 1,
+                               route_changes=changes))
     lc = agents[i].lane_change
-    start = float(first.s[lc['step'], i])
-    agents[i].route = traffic.lane_change_route(agents[i].route, lc['target'],
-                                                start, lc['length'])
+    changes[i] = (step, lc['route'] if 'route' in lc else
+                  traffic.lane_change_route(agents[i].route, lc['target'],
+                                            float(before.s[step, i]),
+                                            lc['length']))
+  out = traffic.simulate(agents, scene.road_map, families.NUM_STEPS,
+                         route_changes=changes)
+  for i, (_, route) in changes.items():
+    agents[i].route = route
     agents[i].lane_change = None
-  return traffic.simulate(agents, scene.road_map, families.NUM_STEPS)
+  return out
 
 
 def _trajectories(scene, out):
@@ -101,8 +106,15 @@ def roadgraph_polylines(road_map):
   return polys
 
 
-def roadgraph_points(road_map, max_points: int) -> datatypes.RoadgraphPoints:
-  """WOMD roadgraph samples: every 0.5 m, dir = unit vector to the next point."""
+def roadgraph_points(road_map, max_points: int, sdc_path_xy=(),
+                     keep_radius: float = PaddingConfig.roadgraph_keep_radius
+                     ) -> datatypes.RoadgraphPoints:
+  """WOMD roadgraph samples: every 0.5 m, dir = unit vector to the next point.
+
+  A map with more than `max_points` keeps those near the SDC's path
+  `sdc_path_xy` (`[V, 2]`), as a real map read is cut
+  (`data._assemble.select_roadgraph_points`): WOMD's maps are cut to a
+  region around the SDC too."""
   xs, ys, dxs, dys, types, ids = [], [], [], [], [], []
   for kind, pid, xy in roadgraph_polylines(road_map):
     if len(xy) > 1:
@@ -120,10 +132,18 @@ def roadgraph_points(road_map, max_points: int) -> datatypes.RoadgraphPoints:
     ids.append(np.full(len(xy), pid))
   cat = lambda v: np.concatenate(v) if v else np.zeros(0)
   x, y, dx, dy, ty, pid = map(cat, (xs, ys, dxs, dys, types, ids))
+  if len(x) > max_points:
+    if not len(np.asarray(sdc_path_xy)):
+      raise ValueError(f'generated map has {len(x)} roadgraph points, more '
+                       f'than the padding limit {max_points}, and no SDC path '
+                       'to cut it around')
+    # Directions stay those of the full map (a cut point keeps pointing
+    # at its successor), as in a real map read.
+    keep = _assemble.select_roadgraph_points(
+        xy=np.stack([x, y], -1), types=ty, ids=pid, sdc_path_xy=sdc_path_xy,
+        max_num_points=max_points, keep_radius=keep_radius)
+    x, y, dx, dy, ty, pid = (a[keep] for a in (x, y, dx, dy, ty, pid))
   num = len(x)
-  if num > max_points:
-    raise ValueError(f'generated map has {num} roadgraph points, more than '
-                     f'the padding limit {max_points}')
   pad = max_points - num
   f32 = lambda a, fill: np.concatenate([a, np.full(pad, fill)]).astype(
       np.float32)
@@ -223,7 +243,9 @@ def to_scenario(scene, out, scenario_id: str, rng: np.random.Generator,
       is_valid=np.arange(n_pad) < num, objects_of_interest=interest,
       is_controlled=np.zeros(n_pad, bool))
   road_map = scene.road_map.transform(yaw0, shift)
-  rg = roadgraph_points(road_map, padding.max_num_roadgraph_points)
+  rg = roadgraph_points(road_map, padding.max_num_roadgraph_points,
+                        sdc_path_xy=np.stack([gx[sdc], gy[sdc]], -1),
+                        keep_radius=padding.roadgraph_keep_radius)
   tl = traffic_lights(road_map, padding.num_traffic_lights)
   return datatypes.Scenario(
       scenario_id=datatypes.encode_scenario_id(scenario_id),

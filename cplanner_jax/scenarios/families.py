@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import shapely
 
 from cplanner_jax.data.datatypes import (CURRENT_TIME_INDEX, NUM_FRAMES,
                                          TrafficLightState)
@@ -126,8 +127,23 @@ def _corridor_common(rng, *, n_fwd_range=(2, 4), merge=False, uturn=False,
       speed_limit=speed,
       crosswalk=float(rng.uniform(0.45, 0.6)) if crosswalk else None,
       bike=(bike, bike), freeway=freeway,
-      merge_length=FREEWAY_TAPER if freeway else maps.MERGE_TAPER)
+      merge_length=FREEWAY_TAPER if freeway else maps.MERGE_TAPER,
+      side_streets=not freeway)
   return road_map, speed
+
+
+def _occupancy(road_map) -> agents_lib.Occupancy:
+  """Spawn bookkeeping along each lane of the map's chains (a lane split
+  into segments at junctions) as one line."""
+  chains = {}
+  for lane, chain in road_map.info['chains'].items():
+    offset = 0.0
+    for seg in chain:
+      if seg == lane:
+        chains[lane] = (chain[0], offset)
+        break
+      offset += road_map.lanes[seg].length
+  return agents_lib.Occupancy(chains)
 
 
 def _corridor_background(rng, road_map, agents, occ, speed, density):
@@ -141,6 +157,7 @@ def _corridor_background(rng, road_map, agents, occ, speed, density):
                               density=density, speed=speed,
                               cyclist_lanes=() if road_map.info['bike']
                               else outer)
+  _side_street_traffic(rng, road_map, agents)
   # The corridor's start is in view behind the SDC: traffic keeps coming.
   agents_lib.spawn_entering(rng, road_map, agents,
                             [segs[0][2] for segs in corridor.fwd],
@@ -164,6 +181,70 @@ def _corridor_background(rng, road_map, agents, occ, speed, density):
     agents_lib.sidewalk_walkers(rng, agents, sidewalk, int(rng.integers(1, 8)))
     agents_lib.standing_pedestrians(rng, agents, sidewalk,
                                     int(rng.integers(0, 4)))
+  _clear_mouths(road_map, agents)
+  _clear_crossing_turns(road_map, agents)
+
+
+def _clear_crossing_turns(road_map, agents):
+  """Drops the background cars whose turns cross the SDC's lanes during
+  the log (left into a side street across them): in the log they wait for
+  the SDC, but IDM agents (the protocol) never yield, and would turn into
+  it. Crossings once the log is over stay."""
+  if not road_map.conflicts:
+    maps.finalize(road_map)
+  sdc = agents[0]
+  routes = [sdc.route] + [sdc.lane_change[k] for k in ('route', 'target')
+                          if sdc.lane_change and k in sdc.lane_change]
+  lanes = set().union(*(set(r.lane_ranges()) for r in routes))
+  _clear_conflict_stream(road_map, agents, lanes, NUM_STEPS - CURRENT_STEP,
+                         kinds=(lane_graph.CROSS,))
+
+
+def _clear_mouths(road_map, agents):
+  """Nothing parks or stands in a side street's or a driveway's mouth."""
+  mouths = shapely.union_all([st.mouth for st in
+                              road_map.info['side_streets']])
+  agents[:] = [a for a in agents if a.role != 'parked' or
+               not shapely.intersects(mouths, shapely.Point(a.xy))]
+
+
+# Cars queued at a side street's stop sign (0 to 2), and how full its
+# parking strips are, from this far past the stop line (m).
+SIDE_STREET_QUEUE = (0, 3)
+SIDE_STREET_PARKED_FILL = (0.4, 0.9)
+SIDE_STREET_PARKED_FROM = 6.0
+
+
+def _side_street_traffic(rng, road_map, agents):
+  """Parked rows along side streets with parking, and cars at rest in a
+  queue at each side street's stop sign, waiting through the log. Pulling
+  out across the main road is the junction families' decision, timed
+  there; here it would reach the SDC's history differently per mode, and
+  IDM agents (which never yield) would pull out into the SDC."""
+  for st in road_map.info['side_streets']:
+    if st.kind != 'street':
+      continue
+    if st.parking:
+      lateral = st.lane_width + maps.SIDE_STREET_PARKING_WIDTH / 2
+      fill = float(rng.uniform(*SIDE_STREET_PARKED_FILL))
+      reach = (SIDE_STREET_PARKED_FROM,
+               polyline.arc_length(st.centre_line)[-1])
+      for sign in (1.0, -1.0):
+        agents_lib.spawn_parked(rng, agents, st.centre_line, sign * lateral,
+                                reach, heading_sign=-sign, fill=fill)
+    line = road_map.lanes[st.inbound].length
+    front = line + behaviours.VEHICLE_LINE_MARGIN
+    for _ in range(int(rng.integers(*SIDE_STREET_QUEUE))):
+      route = agents_lib.lane_route(road_map, agents_lib.random_route(
+          rng, road_map, st.inbound))
+      v_des = road_map.lanes[st.inbound].speed_limit
+      car = agents_lib.vehicle(rng, route, 0.0, 0.0, v_des)
+      car.s0 = front - car.min_gap - car.length / 2
+      if car.s0 - car.length / 2 < 0.0:
+        break
+      car.hold = (line, 0, NUM_STEPS + 1)
+      agents.append(car)
+      front = car.s0 - car.length / 2
 
 
 def _cyclists(rng, road_map, agents, lane_id):
@@ -285,7 +366,7 @@ def _queue_ahead(rng, route, sdc, speed, agents, occ, hesitation):
 
 def cruise(rng, mode):
   road_map, speed = _corridor_common(rng)
-  agents, occ = [], agents_lib.Occupancy()
+  agents, occ = [], _occupancy(road_map)
   corridor = road_map.info['corridor']
   lane = int(rng.integers(len(corridor.fwd)))
   route, s0, v0 = _corridor_sdc_setup(rng, road_map, speed, lane)
@@ -366,7 +447,7 @@ def _block_lead(rng, road_map, agents, occ, route):
 
 def lead_brake(rng, mode):
   road_map, speed, route, neighbour, s0, v0 = _multi_lane_start(rng)
-  agents, occ = [], agents_lib.Occupancy()
+  agents, occ = [], _occupancy(road_map)
   v0 = speed * 0.9
   sdc = _sdc(rng, route, s0, v0, speed, headway=float(rng.uniform(1.2, 1.6)))
   agents.append(sdc)
@@ -395,7 +476,7 @@ def lead_brake(rng, mode):
 
 def cut_in(rng, mode):
   road_map, speed, route, neighbour, s0, v0 = _multi_lane_start(rng)
-  agents, occ = [], agents_lib.Occupancy()
+  agents, occ = [], _occupancy(road_map)
   sdc = _sdc(rng, route, s0, v0, speed)
   agents.append(sdc)
   ts, _ = polyline.project(route.at(s0)[0][None], neighbour.xy,
@@ -422,7 +503,7 @@ def cut_in(rng, mode):
 
 def pass_stopped(rng, mode):
   road_map, speed, route, neighbour, s0, v0 = _multi_lane_start(rng)
-  agents, occ = [], agents_lib.Occupancy()
+  agents, occ = [], _occupancy(road_map)
   v0 = min(v0, 12.0)
   sdc = _sdc(rng, route, s0, v0, min(speed, 12.0))
   agents.append(sdc)
@@ -438,7 +519,10 @@ def pass_stopped(rng, mode):
     lc_len = max(20.0, 2.2 * v0)
     # The pass begins after the current frame (the history is shared).
     start = max(stop_s - 8.0 - lc_len, s0 + 3.3 * v0 + 3.0)
-    sdc.route = traffic.lane_change_route(route, neighbour, start, lc_len)
+    # Taken after the current frame: before it, the conflicts ahead on the
+    # lane it would have kept are the same in both modes.
+    sdc.lane_change = {'step': CURRENT_STEP, 'route': traffic.lane_change_route(
+        route, neighbour, start, lc_len)}
     # Passing needs the lane beside the stopped car: keep it free ahead.
   _corridor_background(rng, road_map, agents, occ, speed,
                        density=float(rng.uniform(4.0, 8.0)))
@@ -455,7 +539,7 @@ def merge(rng, mode, freeway=False):
   else:
     road_map, speed = _corridor_common(rng, n_fwd_range=(1, 2), merge=True,
                                        curved=False)
-  agents, occ = [], agents_lib.Occupancy()
+  agents, occ = [], _occupancy(road_map)
   info = road_map.info['merge']
   corridor = road_map.info['corridor']
   target_segs = corridor.fwd[-2]
@@ -505,15 +589,16 @@ def freeway_merge(rng, mode):
 def u_turn(rng, mode):
   road_map, speed = _corridor_common(rng, n_fwd_range=(1, 2), uturn=True,
                                      median=True, n_bwd=2, curved=False)
-  agents, occ = [], agents_lib.Occupancy()
+  agents, occ = [], _occupancy(road_map)
   info = road_map.info['uturn']
   corridor = road_map.info['corridor']
   lanes = road_map.lanes
-  before = [l for l in _seq(corridor.fwd[0]) if l == info['from_lane']]
+  before_lanes = _seq(corridor.fwd[0])
+  before = before_lanes[:before_lanes.index(info['from_lane']) + 1]
   after_lanes = _seq(corridor.bwd[-1])
   after = after_lanes[after_lanes.index(info['to_lane']):]
   route = traffic.route_from_lanes(lanes, before + [info['lane']] + after)
-  u_s = lanes[info['from_lane']].length
+  u_s = sum(lanes[l].length for l in before)
   v0 = float(rng.uniform(6.0, 10.0))
   # At the current frame (3 s in) the SDC is ~1-3 s from the opening, so
   # that the slow U-turn itself (~5 s) fits in the log.
@@ -548,7 +633,7 @@ def crosswalk(rng, mode):
   road_map, speed = _corridor_common(rng, n_fwd_range=(1, 2), median=False,
                                      crosswalk=True)
   maps.finalize(road_map)
-  agents, occ = [], agents_lib.Occupancy()
+  agents, occ = [], _occupancy(road_map)
   corridor = road_map.info['corridor']
   info = road_map.info['crosswalk']
   lane_index = int(rng.integers(len(corridor.fwd)))
@@ -618,7 +703,7 @@ def parked_street(rng, mode):
   road_map, speed = _corridor_common(
       rng, n_fwd_range=(1, 1), n_bwd=1, median=False, parking=(True, True),
       lane_width=(3.3, 3.6), speed=float(rng.uniform(7.0, 10.0)), bike=False)
-  agents, occ = [], agents_lib.Occupancy()
+  agents, occ = [], _occupancy(road_map)
   corridor = road_map.info['corridor']
   w = corridor.lane_width
   route = _corridor_route(road_map, corridor.fwd[0])
@@ -706,18 +791,20 @@ def _intersection_background(rng, road_map, agents, occ, speed, density,
   """Traffic, parked cars and pedestrians; no pedestrians start on the
   walkways in `quiet_walks` (the SDC's key conflict must be the car)."""
   info = road_map.info
-  lanes = [l for k in info['arms'] for l in info['inbound'][k] +
-           info['outbound'][k]]
-  outer = [info['inbound'][k][-1] for k in info['arms']]
+  chains = info['chains']
+  lanes = [l for k in info['arms'] for end in info['inbound'][k] +
+           info['outbound'][k] for l in chains[end]]
+  outer = [l for k in info['arms'] for l in chains[info['inbound'][k][-1]]]
   agents_lib.spawn_background(rng, road_map, agents, occ, lanes,
                               density=density, speed=speed,
                               cyclist_lanes=outer)
   # Arrivals at the arms' ends, which are in view: queues build at lights.
   agents_lib.spawn_entering(rng, road_map, agents,
-                            [l for k in info['arms'] for l in
+                            [chains[l][0] for k in info['arms'] for l in
                              info['inbound'][k]],
                             density=density, speed=speed,
                             horizon=NUM_STEPS * traffic.DT)
+  _side_street_traffic(rng, road_map, agents)
   for k, (u, n, lat_in, lat_out, d0, d1) in info['parking'].items():
     line = np.stack([u * d0, u * d1])
     line = polyline.resample(line, 0.5)
@@ -745,6 +832,7 @@ def _intersection_background(rng, road_map, agents, occ, speed, density,
       line = polyline.resample(np.stack([u * (info['stop_dist'] - 2) + lat * n,
                                          u * length + lat * n]), 0.5)
       agents_lib.sidewalk_walkers(rng, agents, line, int(rng.integers(0, 5)))
+  _clear_mouths(road_map, agents)
 
 
 def _green_plan(rng, arms, green_arm, num_steps):
@@ -785,7 +873,7 @@ def unprotected_left(rng, mode):
       rng, arms=arms, signalled=True, num_steps=NUM_STEPS,
       speed_limit=float(rng.uniform(10.0, 14.0)), left_lanes={0: True},
       n_in={2: int(rng.integers(1, 3))},
-      signal_plan=_green_plan(rng, arms, 0, NUM_STEPS))
+      signal_plan=_green_plan(rng, arms, 0, NUM_STEPS), side_streets=True)
   start = (_waiting_at_line(rng, LEFT_WAIT_UNTIL)
            if rng.random() < LEFT_WAITING else None)
   return _junction_turn(rng, road_map, mode, arm=0, turn='left',
@@ -799,7 +887,8 @@ def right_turn(rng, mode):
     road_map = maps.intersection_map(
         rng, arms=arms, signalled=True, num_steps=NUM_STEPS,
         speed_limit=float(rng.uniform(10.0, 14.0)), n_out={0: 1},
-        signal_plan=_green_plan(rng, arms, 3, NUM_STEPS))
+        signal_plan=_green_plan(rng, arms, 3, NUM_STEPS),
+        side_streets=True)
     # With green, the conflicts are the pedestrians crossing the exit arm
     # and the oncoming left turner heading for the same exit lane. Until its
     # decision the SDC does not slow for the walkers (a comfortable SDC that
@@ -809,7 +898,8 @@ def right_turn(rng, mode):
   arms = (0, 2, 3)
   road_map = maps.intersection_map(
       rng, arms=arms, signalled=False, num_steps=NUM_STEPS,
-      speed_limit=float(rng.uniform(10.0, 14.0)), n_out={0: 1})
+      speed_limit=float(rng.uniform(10.0, 14.0)), n_out={0: 1},
+      side_streets=True)
   return _junction_turn(rng, road_map, mode, arm=3, turn='right', key_arm=2,
                         key_turn='straight')
 
@@ -841,7 +931,8 @@ def stop_sign(rng, mode):
   arms = (0, 1, 2, 3)
   road_map = maps.intersection_map(
       rng, arms=arms, signalled=False, num_steps=NUM_STEPS,
-      speed_limit=float(rng.uniform(8.0, 12.0)), stop_arms=(0, 2))
+      speed_limit=float(rng.uniform(8.0, 12.0)), stop_arms=(0, 2),
+      side_streets=True)
   turn = str(rng.choice(['straight', 'left']))
   key_arm = int(rng.choice([1, 3]))
   if rng.random() < STOP_SIGN_WAITING:
@@ -863,7 +954,7 @@ def _all_way_stop(rng, mode):
   courtesy), then goes."""
   road_map = maps.intersection_map(
       rng, arms=(0, 1, 2, 3), signalled=False, num_steps=NUM_STEPS,
-      speed_limit=float(rng.uniform(8.0, 12.0)))
+      speed_limit=float(rng.uniform(8.0, 12.0)), side_streets=True)
   turn = str(rng.choice(['straight', 'left']))
   key_arm = int(rng.choice([1, 3]))
   # It comes to rest at its line about when the log's current frame is,
@@ -909,7 +1000,7 @@ def _place_stopping_key(rng, road_map, agents, interest, *, arm, turn,
   kc = conflict[0].lane_b
   ksrc = [s for (k, t, s), c in road_map.info['connectors'].items()
           if c == kc][0]
-  key_route = traffic.route_from_lanes(lanes, [ksrc, kc, lanes[kc].successors[0]])
+  key_route = _junction_route(road_map, [ksrc, kc, lanes[kc].successors[0]])
   speed = float(lanes[ksrc].speed_limit)
   v_key = float(speed * rng.uniform(0.8, 1.0))
   line = key_route.lane_ranges()[ksrc][0] + lanes[ksrc].length
@@ -938,6 +1029,17 @@ def _place_stopping_key(rng, road_map, agents, interest, *, arm, turn,
   interest.append(len(agents) - 1)
 
 
+def _junction_route(road_map, lane_ids):
+  """The route along `lane_ids` (an inbound segment, a connector, an
+  outbound segment), from the start of the inbound lane's chain of
+  segments to the end of the outbound lane's."""
+  chains = road_map.info['chains']
+  first, last = lane_ids[0], lane_ids[-1]
+  up, down = chains.get(first, [first]), chains.get(last, [last])
+  seq = up[:up.index(first)] + list(lane_ids) + down[down.index(last) + 1:]
+  return traffic.route_from_lanes(road_map.lanes, seq)
+
+
 def _connector(road_map, arm, turn, lane=None):
   for (k, t, src), cid in road_map.info['connectors'].items():
     if k == arm and t == turn and (lane is None or src == lane):
@@ -958,10 +1060,10 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
   maps.finalize(road_map)
   info = road_map.info
   lanes = road_map.lanes
-  agents, occ = [], agents_lib.Occupancy()
+  agents, occ = [], _occupancy(road_map)
   src, conn = _connector(road_map, arm, turn)
   dst = lanes[conn].successors[0]
-  route = traffic.route_from_lanes(lanes, [src, conn, dst])
+  route = _junction_route(road_map, [src, conn, dst])
   if start is None:
     v0 = float(rng.uniform(5.0, 9.0))
     # At the current frame (3 s in) the SDC is ~1-3 s from its stop line
@@ -971,7 +1073,7 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
     wait_until = None
   else:
     v0, d_stop, wait_until = start
-  s0 = lanes[src].length - d_stop
+  s0 = route.lane_ranges()[src][0] + lanes[src].length - d_stop
   speed = float(lanes[src].speed_limit)
   sdc = _sdc(rng, route, s0, v0, speed,
              switch={'step': CURRENT_STEP, 't_gap': _T_GAP[mode],
@@ -1020,10 +1122,11 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
   return Scene(road_map, agents, interest)
 
 
-def _clear_conflict_stream(road_map, agents, sdc_lanes, horizon_steps):
-  """Removes the background vehicles that would reach a crossing or merge
-  zone of the SDC's `sdc_lanes` between 1 s before the current frame and
-  `horizon_steps` after it.
+def _clear_conflict_stream(road_map, agents, sdc_lanes, horizon_steps,
+                           kinds=(lane_graph.CROSS, lane_graph.MERGE)):
+  """Removes the background vehicles that would reach a conflict zone (of
+  `kinds`: crossing or merge) of the SDC's `sdc_lanes` between 1 s before
+  the current frame and `horizon_steps` after it.
 
   Unbroken streams on the conflicting lanes would hold the SDC's turn past
   the log's end whatever its decision; with them gone, the turn's key
@@ -1036,7 +1139,7 @@ def _clear_conflict_stream(road_map, agents, sdc_lanes, horizon_steps):
   timing step to reuse), or None when none was run of them.
   """
   zones = [c for c in road_map.conflicts if c.lane_a in sdc_lanes and
-           c.kind in (lane_graph.CROSS, lane_graph.MERGE)]
+           c.kind in kinds]
   if not zones:
     return None
   t0, t1 = CURRENT_STEP - 10, CURRENT_STEP + horizon_steps
@@ -1122,7 +1225,7 @@ def _add_timed_key(rng, road_map, agents, conn, src, key_arm, key_turn, speed,
     return
   kc = conflict[0].lane_b
   ksrc = [s for (k, t, s), c in info['connectors'].items() if c == kc][0]
-  kroute = traffic.route_from_lanes(lanes, [ksrc, kc, lanes[kc].successors[0]])
+  kroute = _junction_route(road_map, [ksrc, kc, lanes[kc].successors[0]])
   _place_timed_key(rng, road_map, agents, conflict[0], kroute, speed,
                    interest, neutral=neutral)
 

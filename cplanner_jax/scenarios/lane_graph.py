@@ -30,8 +30,9 @@ class Lane:
     id: roadgraph polyline id (unique within the map).
     xy: `[P, 2]` points in driving order.
     kind: 'drive' (vehicles), 'bike' (a bike lane: cyclists; it runs
-      beside the drive lanes and conflicts only with walkways) or 'walk'
-      (pedestrian paths, not in the map).
+      beside the drive lanes and conflicts only with walkways and with the
+      left and right turns that cross it) or 'walk' (pedestrian paths, not
+      in the map).
     successors: ids of the lanes that continue this one.
     priority: right of way inside conflict zones (higher goes first; equal
       priority means first come, first served).
@@ -42,6 +43,9 @@ class Lane:
     in_map: whether the lane is written into the roadgraph (type 2, or 1
       with `freeway`; bike lanes type 3).
     freeway: a freeway lane.
+    route_weight: the relative chance that a random route takes this lane
+      where its predecessor branches (side-street turns are less likely
+      than going on).
   """
 
   id: int
@@ -55,6 +59,7 @@ class Lane:
   turn: str = 'straight'
   in_map: bool = True
   freeway: bool = False
+  route_weight: float = 1.0
 
   def __post_init__(self):
     self.s = polyline.arc_length(self.xy)
@@ -112,8 +117,12 @@ def find_conflicts(lanes: dict[int, Lane]) -> list[Conflict]:
       lb = lanes[b]
       if b in la.successors or a in lb.successors:
         continue
-      if la.kind == lb.kind == 'walk' or {la.kind, lb.kind} == {
-          'bike', 'drive'}:
+      if la.kind == lb.kind == 'walk':
+        continue
+      # Bike lanes run beside the drive lanes: only left and right turns
+      # (into and out of side streets) cross them.
+      if {la.kind, lb.kind} == {'bike', 'drive'} and not {
+          la.turn, lb.turn} & {'left', 'right'}:
         continue
       dc = np.linalg.norm(coarse[n][:, None] - coarse[m][None], axis=-1)
       near_pairs = np.argwhere(dc < radius)

@@ -228,11 +228,331 @@ MERGE_TAPER = (50.0, 70.0)
 BIKE_SPEED_LIMIT = 7.0
 
 
+# Side streets (T junctions, stop-controlled) and driveways along a
+# corridor's kerbs, so that the corridor is a street in a network rather
+# than a lone road: junction spacing along a kerb (m, city blocks), the side
+# street's reach out of the map (m), its lane width (m) and speed limit
+# (m/s), and how far its stop line sits back from the corridor's kerb (m;
+# room for a crosswalk in front of it).
+SIDE_STREET_SPACING = (45.0, 90.0)
+SIDE_STREET_LENGTH = (35.0, 60.0)
+SIDE_STREET_LANE_WIDTH = (3.0, 3.4)
+SIDE_STREET_SPEED = (7.0, 10.0)
+SIDE_STREET_SETBACK = 6.0
+SIDE_STREET_CROSSWALK_SHARE = 0.5
+# Side streets with a parking strip (m wide) along both kerbs.
+SIDE_STREET_PARKING_SHARE = 0.5
+SIDE_STREET_PARKING_WIDTH = 2.4
+# Driveways between junctions: how many per block, their width and depth (m).
+DRIVEWAYS_PER_BLOCK = (0, 3)
+DRIVEWAY_WIDTH = (3.5, 5.0)
+DRIVEWAY_DEPTH = (5.0, 8.0)
+# A random route turns off into a side street with this weight against 1
+# for going on (most traffic stays on the main road).
+SIDE_TURN_WEIGHT = 0.2
+# No junction or driveway this close to a corridor's ends, or to its own
+# features (m): lane-drop tapers, U-turn openings, mid-block crosswalks.
+SIDE_STREET_CLEARANCE = 30.0
+# On a junction's arm, from the arm's stop line (m): half a block.
+ARM_SIDE_STREET_CLEARANCE = 20.0
+
+
+@dataclasses.dataclass
+class SideStreet:
+  """A junction (or driveway) on one kerb of a corridor.
+
+  `station`: reference index of its centre line; `side`: -1 right kerb
+  (forward lanes' side), +1 left; `width` across it (m); `depth` out of the
+  map (m). Streets also have `lane_width`, `crosswalk` and `parking`
+  (a strip along both kerbs) and, once built, `inbound` and `outbound`
+  lane ids, `centre_line` (`[P, 2]`, from the stop line outwards) and
+  `mouth` (a shapely polygon over the opening).
+  """
+
+  station: int
+  side: int
+  kind: str  # 'street' or 'driveway'
+  width: float
+  depth: float
+  lane_width: float = 0.0
+  crosswalk: bool = False
+  parking: bool = False
+  inbound: int = -1
+  outbound: int = -1
+  mouth: object = None
+  centre_line: object = None
+
+
+def _plan_side_streets(rng, num, *, sides, blocked,
+                       start_clearance=SIDE_STREET_CLEARANCE):
+  """Side streets and driveways along the kerbs `sides` (-1, +1), clear of
+  the reference-index ranges `blocked` ({side: [(i0, i1)]}), at least
+  `start_clearance` (m) from the start and `SIDE_STREET_CLEARANCE` from
+  the end. Left and right junctions never face each other (T junctions
+  only)."""
+  clear = int(SIDE_STREET_CLEARANCE / _SPACING)
+  start = int(start_clearance / _SPACING)
+  out = []
+  for side in sides:
+    spans = blocked.get(side, []) + [(0, start), (num - 1 - clear, num - 1)]
+    free = lambda i, half: all(i + half < a or i - half > b
+                               for a, b in spans)
+    s = float(rng.uniform(10.0, SIDE_STREET_SPACING[1]))
+    prev_end = 0.0
+    while s / _SPACING < num:
+      lane_w = float(rng.uniform(*SIDE_STREET_LANE_WIDTH))
+      parking = bool(rng.random() < SIDE_STREET_PARKING_SHARE)
+      street = SideStreet(
+          int(s / _SPACING), side, 'street',
+          2 * (lane_w + parking * SIDE_STREET_PARKING_WIDTH),
+          float(rng.uniform(*SIDE_STREET_LENGTH)), lane_width=lane_w,
+          crosswalk=bool(rng.random() < SIDE_STREET_CROSSWALK_SHARE),
+          parking=parking)
+      half = int((street.width / 2 + 20.0) / _SPACING)
+      facing = any(o.kind == 'street' and o.side != side and
+                   abs(o.station - street.station) < half for o in out)
+      if free(street.station, half) and not facing:
+        out.append(street)
+        end = s - street.width / 2 - 8.0
+      else:
+        end = s
+      # Driveways over the block before this junction.
+      for _ in range(int(rng.integers(*DRIVEWAYS_PER_BLOCK))):
+        at = float(rng.uniform(prev_end + 8.0, max(end, prev_end + 8.0)))
+        drive = SideStreet(int(at / _SPACING), side, 'driveway',
+                           float(rng.uniform(*DRIVEWAY_WIDTH)),
+                           float(rng.uniform(*DRIVEWAY_DEPTH)))
+        dhalf = int((drive.width / 2 + 4.0) / _SPACING)
+        if free(drive.station, dhalf) and all(
+            abs(o.station - drive.station) * _SPACING >
+            (o.width + drive.width) / 2 + 6.0 for o in out if o.side == side):
+          out.append(drive)
+      prev_end = s + street.width / 2 + 8.0
+      s += float(rng.uniform(*SIDE_STREET_SPACING))
+  return sorted(out, key=lambda o: (o.side, o.station))
+
+
+def _near_far(street, n_fwd_total, n_bwd):
+  """The lane keys of the kerb lane beside `street` (whose traffic passes
+  it on its right) and of the opposite direction's inner lane."""
+  if street.side < 0:
+    return ('fwd', n_fwd_total - 1), ('bwd', 0) if n_bwd else None
+  return ('bwd', n_bwd - 1), ('fwd', 0)
+
+
+def _side_street_cuts(streets, fwd_offset, bwd_offset, right_edge, left_edge,
+                      left_turns, num, uncut=()):
+  """Where the corridor's lanes split for `streets`' turns.
+
+  A junction's turns leave and join the corridor's lanes at lane ends, so
+  the kerb lane (and, with `left_turns`, the opposite inner lane) splits at
+  each turn's end ('attach'); every other lane splits at the junction's
+  centre line ('centre', as WOMD's lane segments end at junctions). Sets
+  each street's `attach` {name: reference index}. Lanes in `uncut` (a lane
+  drop, which families drive as one lane) get no centre cuts.
+
+  Returns {lane key: {'attach': [indices], 'centre': [indices]}}.
+  """
+  out = {}
+  offsets = {'fwd': fwd_offset, 'bwd': bwd_offset}
+  for st in streets:
+    if st.kind != 'street':
+      continue
+    i = st.station
+    kerb = (right_edge if st.side < 0 else left_edge)[i]
+    near, far = _near_far(st, len(fwd_offset), len(bwd_offset))
+    # Along-road metres (along the kerb lane's travel) to reference index.
+    index = lambda a: int(np.clip(i + round(-st.side * a / _SPACING), 1,
+                                  num - 2))
+    half = st.lane_width / 2
+    # Right turns leave and join the kerb lane where the kerb's fillet
+    # begins (`_build_side_streets` rounds them with it).
+    st.attach = {'near_div': index(-st.width / 2 - _CURB_RADIUS),
+                 'near_merge': index(st.width / 2 + _CURB_RADIUS)}
+    out.setdefault(near, {'attach': [], 'centre': []})['attach'] += [
+        st.attach['near_div'], st.attach['near_merge']]
+    if left_turns and far is not None:
+      reach = 0.7 * (abs(kerb - offsets[far[0]][far[1]][i]) +
+                     SIDE_STREET_SETBACK)
+      st.attach.update(far_div=index(-half + reach),
+                       far_merge=index(half - reach))
+      out.setdefault(far, {'attach': [], 'centre': []})['attach'] += [
+          st.attach['far_div'], st.attach['far_merge']]
+    # Not the lanes a turn joins: a turn converging on a lane must meet one
+    # segment, or the part before the cut would read as a crossing.
+    joined = {near, far} if 'far_div' in st.attach else {near}
+    for key in [('fwd', k) for k in range(len(fwd_offset))] + [
+        ('bwd', k) for k in range(len(bwd_offset))]:
+      if key in uncut or key in joined:
+        continue
+      out.setdefault(key, {'attach': [], 'centre': []})['centre'].append(i)
+  return out
+
+
+def _merge_cuts(cuts, extra, min_gap=4):
+  """`cuts` (reference indices) with a lane's side-street cuts: turn ends
+  always, junction centres only where no other cut is within `min_gap`."""
+  cuts = set(cuts) | set(extra.get('attach', []))
+  for c in extra.get('centre', []):
+    if all(abs(c - o) >= min_gap for o in cuts):
+      cuts.add(c)
+  return sorted(cuts)
+
+
+def _segmented_lane(ref, offset, cuts, forward, add_lane, lanes):
+  """One lane along `ref` at lateral `offset`, split at the reference
+  indices `cuts` (sorted, both ends included) into segments that succeed
+  each other. Forward lanes run along `ref`, others against it.
+
+  Returns `[(low index, high index, lane id)]` in driving order.
+  """
+  xy = polyline.offset(ref, offset)
+  pieces = list(zip(cuts[:-1], cuts[1:]))
+  if not forward:
+    pieces = pieces[::-1]
+  segs = []
+  for a, b in pieces:
+    piece = xy[a:b + 1] if forward else xy[a:b + 1][::-1].copy()
+    segs.append((a, b, add_lane(piece)))
+  for (_, _, l0), (_, _, l1) in zip(segs[:-1], segs[1:]):
+    lanes[l0].successors.append(l1)
+  return segs
+
+
+def _unit(v):
+  v = np.asarray(v, np.float64)
+  return v / np.linalg.norm(v)
+
+
+def _build_side_streets(streets, ref, lanes, fwd, bwd, right_edge, left_edge,
+                        add_lane, rng):
+  """Lanes, turns, stop signs, crosswalks and drivable strips of `streets`.
+
+  Returns (strips, caps, lines, stop_signs, crosswalks).
+  """
+  heads = polyline.headings(ref)
+  groups = {'fwd': fwd, 'bwd': bwd}
+
+  def seg(key, index, ending):
+    # The segment of lane `key` that ends (or starts) at `index`, in
+    # driving order (backward lanes run from high to low index).
+    forward = key[0] == 'fwd'
+    for lo, hi, lane_id in groups[key[0]][key[1]]:
+      if ending and (hi if forward else lo) == index:
+        return lane_id
+      if not ending and (lo if forward else hi) == index:
+        return lane_id
+    raise ValueError(f'no segment of {key} {"ends" if ending else "starts"} '
+                     f'at reference index {index}')
+
+  def direction(lane_id, at_end):
+    xy = lanes[lane_id].xy
+    return _unit(xy[-1] - xy[-2]) if at_end else _unit(xy[1] - xy[0])
+
+  strips, caps, lines, stops, crosswalks = [], [], [], [], []
+  for st in streets:
+    i = st.station
+    h = heads[i]
+    u = np.array([np.cos(h), np.sin(h)])
+    n = np.array([-u[1], u[0]])
+    kerb = (right_edge if st.side < 0 else left_edge)[i]
+    out_dir = st.side * n  # away from the corridor
+    along = -st.side * u  # the kerb lane's travel direction
+    mouth = ref[i] + kerb * n
+    half = st.width / 2
+    end = mouth + st.depth * out_dir
+    strips.append(geometry.Polygon([
+        mouth - out_dir - half * along, end - half * along,
+        end + half * along, mouth - out_dir + half * along]))
+    caps.append((end - half * along, end + half * along))
+    st.mouth = geometry.Polygon([
+        mouth - 3.0 * out_dir - (half + 1.0) * along,
+        mouth + 2.0 * out_dir - (half + 1.0) * along,
+        mouth + 2.0 * out_dir + (half + 1.0) * along,
+        mouth - 3.0 * out_dir + (half + 1.0) * along])
+    if st.kind != 'street':
+      continue
+    speed = float(rng.uniform(*SIDE_STREET_SPEED))
+    lw = st.lane_width
+    start = mouth + SIDE_STREET_SETBACK * out_dir
+    # Driving on the right: leaving the corridor on the upstream half,
+    # arriving on the downstream half.
+    leave = polyline.resample(np.stack([start - lw / 2 * along,
+                                        end - lw / 2 * along]), _SPACING)
+    arrive = polyline.resample(np.stack([end + lw / 2 * along,
+                                         start + lw / 2 * along]), _SPACING)
+    st.outbound = add_lane(leave, speed_limit=speed, freeway=False)
+    st.inbound = add_lane(arrive, speed_limit=speed, freeway=False,
+                          stop_sign=True)
+    near, far = _near_far(st, len(fwd), len(bwd))
+    turns = [('right', seg(near, st.attach['near_div'], True), st.outbound,
+              2),
+             ('right', st.inbound, seg(near, st.attach['near_merge'], False),
+              0)]
+    if 'far_div' in st.attach:
+      turns += [('left', seg(far, st.attach['far_div'], True), st.outbound,
+                 1),
+                ('left', st.inbound, seg(far, st.attach['far_merge'], False),
+                 0)]
+    for turn, src, dst, prio in turns:
+      p0, d0 = lanes[src].xy[-1], direction(src, True)
+      p1, d1 = lanes[dst].xy[0], direction(dst, False)
+      if turn == 'right':
+        # Round the corner with the kerb's fillet: the side-street end of
+        # the turn runs straight between the stop line and the fillet.
+        corner = mouth + _CURB_RADIUS * out_dir
+        if src == st.inbound:
+          q = p0 + np.dot(corner - p0, d0) * d0
+          xy = np.concatenate([polyline.resample(np.stack([p0, q]),
+                                                 _SPACING)[:-1],
+                               polyline.bezier(q, d0, p1, d1)])
+        else:
+          q = p1 - np.dot(p1 - corner, d1) * d1
+          xy = np.concatenate([polyline.bezier(p0, d0, q, d1),
+                               polyline.resample(np.stack([q, p1]),
+                                                 _SPACING)[1:]])
+      else:
+        xy = polyline.bezier(p0, d0, p1, d1)
+      cid = add_lane(xy, priority=prio, turn=turn, speed_limit=speed,
+                     freeway=False, route_weight=SIDE_TURN_WEIGHT)
+      lanes[src].successors.append(cid)
+      lanes[cid].successors.append(dst)
+    st.centre_line = polyline.resample(np.stack([start, end]), _SPACING)
+    lines.append((MapType.ROAD_LINE_SOLID_DOUBLE_YELLOW, st.centre_line))
+    stops.append(start + (half + 0.6) * along)
+    if st.crosswalk:
+      c0, c1 = 1.0, SIDE_STREET_SETBACK - 1.5
+      crosswalks.append(np.array([
+          mouth + c0 * out_dir - half * along,
+          mouth + c1 * out_dir - half * along,
+          mouth + c1 * out_dir + half * along,
+          mouth + c0 * out_dir + half * along]))
+  return strips, caps, lines, stops, crosswalks
+
+
+def _open_kerb(streets, side, num):
+  """`[num]` bool: reference indices where `side`'s kerb opens onto a side
+  street or driveway (painted kerb lines break there)."""
+  mask = np.zeros(num, bool)
+  for st in streets:
+    if st.side == side:
+      half = int((st.width / 2 + 2.0) / _SPACING)
+      mask[max(st.station - half, 0):st.station + half + 1] = True
+  return mask
+
+
+def _runs(xy, keep):
+  """The pieces of polyline `xy` [P, 2] where `keep` [P] holds."""
+  cuts = np.nonzero(np.diff(keep.astype(np.int8)))[0] + 1
+  return [p for p, k in zip(np.split(xy, cuts), np.split(keep, cuts))
+          if k[0] and len(p) >= 2]
+
+
 def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
                  lane_width=3.6, median_width=0.0, uturn=False, merge=False,
                  parking=(False, False), speed_limit=13.0, crosswalk=None,
                  bike=(False, False), freeway=False,
-                 merge_length=MERGE_TAPER):
+                 merge_length=MERGE_TAPER, side_streets=False):
   """A multi-lane road. See the module docstring.
 
   `bike`: a bike lane outside the outer forward (backward) lane, inside
@@ -282,6 +602,26 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
     info['uturn'] = {'station': i_u, 'open': (open0, open1), 'radius': radius}
   left_edge = np.full(num, m2 + n_bwd * w + shoulder[1]) if n_bwd else np.full(
       num, shoulder[1])
+  streets = []
+  if side_streets:
+    clear = int(SIDE_STREET_CLEARANCE / _SPACING)
+    blocked = []
+    if merge:
+      blocked.append((info['merge']['start'], info['merge']['end']))
+    if uturn:
+      blocked.append(info['uturn']['open'])
+    if crosswalk is not None:
+      blocked.append((int(num * crosswalk),) * 2)
+    blocked = [(a - clear, b + clear) for a, b in blocked]
+    # No right-side street along a lane drop's lanes (the kerb lane changes
+    # at the taper); one-way corridors have no left kerb lanes.
+    sides = ([] if merge else [-1]) + ([1] if n_bwd else [])
+    streets = _plan_side_streets(rng, num, sides=sides,
+                                 blocked={-1: blocked, 1: blocked})
+  left_turns = n_bwd > 0 and median_width == 0
+  cuts_at = _side_street_cuts(streets, fwd_offset, bwd_offset, right_edge,
+                              left_edge, left_turns, num,
+                              uncut=[('fwd', n_f_total - 1)] if merge else [])
 
   lanes = {}
   fwd, bwd = [], []
@@ -289,7 +629,8 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
   def add_lane(xy, **kw):
     lane_id = ids()
     kw.setdefault('freeway', freeway)
-    lanes[lane_id] = lane_graph.Lane(lane_id, xy, speed_limit=speed_limit, **kw)
+    kw.setdefault('speed_limit', speed_limit)
+    lanes[lane_id] = lane_graph.Lane(lane_id, xy, **kw)
     return lane_id
 
   # Forward lanes, split where other lanes join or leave them.
@@ -301,26 +642,16 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
       cuts = [0, info['merge']['end']]
     if uturn and i == 0:
       cuts.append(info['uturn']['station'])
-    cuts = sorted(set(cuts))
-    xy = polyline.offset(ref, fwd_offset[i])
-    segs = []
-    for a, b in zip(cuts[:-1], cuts[1:]):
-      segs.append((a, b, add_lane(xy[a:b + 1])))
-    for (_, _, l0), (_, _, l1) in zip(segs[:-1], segs[1:]):
-      lanes[l0].successors.append(l1)
-    fwd.append(segs)
+    fwd.append(_segmented_lane(
+        ref, fwd_offset[i], _merge_cuts(cuts, cuts_at.get(('fwd', i), {})),
+        True, add_lane, lanes))
   for i in range(n_bwd):
     cuts = [0, num - 1]
     if uturn and i == n_bwd - 1:
       cuts.append(info['uturn']['station'])
-    cuts = sorted(set(cuts), reverse=True)
-    xy = polyline.offset(ref, bwd_offset[i])
-    segs = []
-    for a, b in zip(cuts[:-1], cuts[1:]):
-      segs.append((b, a, add_lane(xy[b:a + 1][::-1].copy())))
-    for (_, _, l0), (_, _, l1) in zip(segs[:-1], segs[1:]):
-      lanes[l0].successors.append(l1)
-    bwd.append(segs)
+    bwd.append(_segmented_lane(
+        ref, bwd_offset[i], _merge_cuts(cuts, cuts_at.get(('bwd', i), {})),
+        False, add_lane, lanes))
   bike_lanes = []
   if bike[0]:
     xy = polyline.offset(ref, -(m2 + n_f_total * w + bike_w[0] / 2))
@@ -356,8 +687,15 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
     lanes[uturn_id].successors.append(outer_after)
     info['uturn'].update(lane=uturn_id, from_lane=inner, to_lane=outer_after)
 
-  # Drivable area and medians.
+  side = _build_side_streets(streets, ref, lanes, fwd, bwd, right_edge,
+                             left_edge, add_lane, rng)
+  side_strips, side_caps, side_lines, side_stops, side_crosswalks = side
+
+  # Drivable area and medians; side streets get kerb fillets (closed before
+  # the medians are cut out, so that closing cannot fill them).
   area = _strip(ref, left_edge, right_edge)
+  if side_strips:
+    area = _close(ops.unary_union([area, *side_strips]))
   medians = geometry.Polygon()
   if n_bwd and median_width > 0:
     pieces = []
@@ -373,7 +711,7 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
   caps = [(polyline.offset(ref[:2], [right_edge[0]] * 2)[0],
            polyline.offset(ref[:2], [left_edge[0]] * 2)[0]),
           (polyline.offset(ref[-2:], [right_edge[-1]] * 2)[-1],
-           polyline.offset(ref[-2:], [left_edge[-1]] * 2)[-1])]
+           polyline.offset(ref[-2:], [left_edge[-1]] * 2)[-1])] + side_caps
   edges = _edges(area, medians, caps)
 
   # Painted lines: broken white between same-direction lanes, double yellow
@@ -398,12 +736,15 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
     if lanes_off is None or shoulder[side] < 1.0:
       continue
     sign = -1 if side == 0 else 1
-    lines.append((MapType.ROAD_LINE_SOLID_SINGLE_WHITE,
-                  polyline.offset(ref, lanes_off + sign * w / 2)))
+    keep = ~_open_kerb(streets, sign, num)
+    kerb_lines = [polyline.offset(ref, lanes_off + sign * w / 2)]
     if bike[side] and parking[side]:
-      lines.append((MapType.ROAD_LINE_SOLID_SINGLE_WHITE,
-                    polyline.offset(ref, lanes_off + sign * (w / 2 +
-                                                             bike_w[side]))))
+      kerb_lines.append(polyline.offset(ref, lanes_off + sign * (
+          w / 2 + bike_w[side])))
+    for xy in kerb_lines:
+      lines += [(MapType.ROAD_LINE_SOLID_SINGLE_WHITE, piece)
+                for piece in _runs(xy, keep)]
+  lines += side_lines
   crosswalks = []
   if crosswalk is not None:
     i_c = int(num * crosswalk)
@@ -426,12 +767,16 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
     for wid in walks:
       lanes[wid].speed_limit = 1.4
     info['crosswalk'] = {'station': i_c, 'walk': walks}
+  crosswalks += side_crosswalks
+  info['side_streets'] = streets
+  info['chains'] = {l: [seg[2] for seg in segs] for segs in fwd + bwd
+                    for _, _, l in segs}
   info['corridor'] = Corridor(ref, fwd, bwd, fwd_offset, bwd_offset, w)
   info['edges_offsets'] = (right_edge, left_edge)
   info['parking'] = [(parking[0], right_edge + 1.3), (parking[1],
                                                       left_edge - 1.3)]
   return RoadMap(lanes=lanes, lines=lines, edges=edges, crosswalks=crosswalks,
-                 stop_signs=[], lights=[], area=area, info=info)
+                 stop_signs=side_stops, lights=[], area=area, info=info)
 
 
 def _signal_plan(rng, num_steps, arms):
@@ -456,7 +801,8 @@ def _signal_plan(rng, num_steps, arms):
 def intersection_map(rng, *, arms=(0, 1, 2, 3), signalled=True,
                      lane_width=3.5, num_steps=121, arm_length=None,
                      speed_limit=12.0, left_lanes=None, n_in=None, n_out=None,
-                     parking=None, signal_plan=None, stop_arms=None):
+                     parking=None, signal_plan=None, stop_arms=None,
+                     side_streets=False):
   """A 4-way (or T, with three `arms`) junction centred at the origin.
 
   Arm k points along angle k * 90 degrees. Vehicles drive on the right:
@@ -465,6 +811,11 @@ def intersection_map(rng, *, arms=(0, 1, 2, 3), signalled=True,
   permitted left turns); otherwise all-way stop signs (4-way) or a stop on
   the stem (T: the arm opposite the missing one), or stop signs on
   `stop_arms` only (a two-way stop: the other arms have right of way).
+  With `side_streets`, the arms meet side streets and driveways along
+  their kerbs (right turns in and out only), so the junction sits in a
+  street network; each arm's lanes then split into segments
+  (`info['chains']`: segment id -> the lane's segments in driving order;
+  'inbound' and 'outbound' name the segments at the junction).
   """
   ids = _Ids()
   w = lane_width
@@ -508,22 +859,47 @@ def intersection_map(rng, *, arms=(0, 1, 2, 3), signalled=True,
   inbound, outbound, lines, crosswalks, stops = {}, {}, [], [], []
   strips, caps = [], []
   walk = {}
+  chains, all_streets = {}, []
   for k in arms:
     u, n = frame(k)
     sp = spec[k]
     length = sp['length']
     d = np.arange(length, stop_dist - 1e-9, -_SPACING)
-    inbound[k] = []
+    # The arm as a corridor running outwards from the junction: outbound
+    # lanes forward (right of it), inbound lanes backward.
+    ref = d[::-1, None] * u
+    num = len(ref)
     n_lanes_in = sp['through'] + sp['left']
-    for j in range(n_lanes_in):
-      o = w / 2 + j * w
-      xy = d[:, None] * u + o * n
-      inbound[k].append(add_lane(xy))
-    outbound[k] = []
-    for j in range(sp['out']):
-      o = -(w / 2 + j * w)
-      xy = d[::-1, None] * u + o * n
-      outbound[k].append(add_lane(xy))
+    in_offset = [np.full(num, w / 2 + j * w) for j in range(n_lanes_in)]
+    out_offset = [np.full(num, -(w / 2 + j * w)) for j in range(sp['out'])]
+    right_edge = np.full(num, -half_out[k])
+    left_edge = np.full(num, half_in[k])
+    streets = []
+    if side_streets:
+      streets = _plan_side_streets(
+          rng, num, sides=(-1, 1), blocked={},
+          start_clearance=ARM_SIDE_STREET_CLEARANCE)
+    cuts_at = _side_street_cuts(streets, out_offset, in_offset, right_edge,
+                                left_edge, False, num)
+    in_segs = [_segmented_lane(ref, o, _merge_cuts([0, num - 1], cuts_at.get(
+        ('bwd', j), {})), False, add_lane, lanes)
+               for j, o in enumerate(in_offset)]
+    out_segs = [_segmented_lane(ref, o, _merge_cuts([0, num - 1], cuts_at.get(
+        ('fwd', j), {})), True, add_lane, lanes)
+                for j, o in enumerate(out_offset)]
+    for segs in out_segs + in_segs:
+      for _, _, lane_id in segs:
+        chains[lane_id] = [l for _, _, l in segs]
+    inbound[k] = [segs[-1][2] for segs in in_segs]
+    outbound[k] = [segs[0][2] for segs in out_segs]
+    side = _build_side_streets(streets, ref, lanes, out_segs, in_segs,
+                               right_edge, left_edge, add_lane, rng)
+    strips += side[0]
+    caps += side[1]
+    lines += side[2]
+    stops += side[3]
+    crosswalks += side[4]
+    all_streets += streets
     strips.append(geometry.Polygon([
         -half_out[k] * n, length * u - half_out[k] * n,
         length * u + half_in[k] * n, half_in[k] * n]))
@@ -578,7 +954,9 @@ def intersection_map(rng, *, arms=(0, 1, 2, 3), signalled=True,
       d0 = -u
       d1 = frame(arm)[0]
       if turn == 'straight':
-        xy = polyline.resample(np.stack([p0, p1]), _SPACING)
+        # An S-curve where the exit lane is offset (an exit with fewer
+        # lanes): a diagonal would cut the exit's kerb.
+        xy = polyline.bezier(p0, d0, p1, d1)
       elif turn == 'right':
         # Concentric with the curb fillet (closing radius) of this corner,
         # so the turn keeps the lane's clearance from the curb: straight to
@@ -636,7 +1014,8 @@ def intersection_map(rng, *, arms=(0, 1, 2, 3), signalled=True,
   info = {'arms': arms, 'spec': spec, 'inbound': inbound, 'outbound': outbound,
           'connectors': connectors, 'stop_dist': stop_dist, 'walk': walk,
           'signalled': signalled, 'stem': stem, 'plan': plan_info,
-          'half_in': half_in, 'half_out': half_out, 'frame': None}
+          'half_in': half_in, 'half_out': half_out, 'frame': None,
+          'side_streets': all_streets, 'chains': chains}
   # Parking along inbound/outbound shoulders, away from the junction.
   info['parking'] = {}
   for k in arms:

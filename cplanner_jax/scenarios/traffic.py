@@ -36,6 +36,8 @@ MAX_BRAKE = 6.0
 LATERAL_ACCEL = 2.5
 PREVIEW_BRAKE = 2.0
 _BIG = 1e9
+# Off-lane points of a route (walkers' run-ups) take this limit (m/s).
+DEFAULT_SPEED_LIMIT = 12.0
 
 
 class Route:
@@ -76,16 +78,30 @@ class Route:
         if lane < 0:
           continue
         idx = np.nonzero(lanes == lane)[0]
-        off = float(np.median(self.s[idx] - lane_s[idx]))
+        # The offset from points off any lane-change blend, where the route
+        # runs along the lane itself: a blend is longer than the lane beside
+        # it, and the points before a lane change must map as they did
+        # before it was placed (short lane segments hold few other points).
+        steady = idx[self.lane2[idx] < 0]
+        off = float(np.median((self.s - lane_s)[steady if len(steady)
+                                                 else idx]))
         lo, hi = float(self.s[idx[0]]), float(self.s[idx[-1]])
         if lane in out:
-          o, l, h = out[lane]
+          # A lane-change target: its own points (after the blend) set
+          # the offset.
+          off, l, h = out[lane]
           lo, hi = min(lo, l), max(hi, h)
         out[int(lane)] = (off, lo, hi)
     return out
 
   def curvature(self):
     return np.diff(self.heading) / np.maximum(np.diff(self.s), 1e-9)
+
+  def speed_limits(self, lanes) -> np.ndarray:
+    """`[P]` `speed_limit_profile` on `lanes` (computed once per route)."""
+    if getattr(self, '_vlim', None) is None:
+      self._vlim = speed_limit_profile(self, lanes, DEFAULT_SPEED_LIMIT)
+    return self._vlim
 
   def at(self, s):
     s = np.clip(s, 0.0, self.length)
@@ -215,7 +231,10 @@ class Agent:
   # driver notices late, and then brakes hard for).
   seen_from: int = 0
   switch: dict | None = None
-  lane_change: dict | None = None  # {'step', 'target': Route, 'length'}
+  # {'step', 'target': Route, 'length'}: a lane change that starts where
+  # the agent is at that step; or {'step', 'route'}: a route of the same
+  # start, placed in advance, that it takes from that step on.
+  lane_change: dict | None = None
   role: str = 'background'
 
 
@@ -328,9 +347,7 @@ def _plan(agents, road_map, moving, num_steps) -> behaviours.RolloutPlan:
     l1s[r, :p] = route.lane1_s
     l2[r, :p] = lookup[route.lane2]
     l2s[r, :p] = route.lane2_s
-    if getattr(route, '_vlim', None) is None:
-      route._vlim = speed_limit_profile(route, lanes, 12.0)
-    vlim[r, :p] = route._vlim
+    vlim[r, :p] = route.speed_limits(lanes)
     vlim[r, p:] = vlim[r, p - 1]
   off, lo, hi, changed_into = _lane_columns(agents, moving, lanes, num_lanes,
                                             lane_index)
@@ -366,9 +383,21 @@ def _plan(agents, road_map, moving, num_steps) -> behaviours.RolloutPlan:
       stop_signs=stop_signs, time_step=DT)
 
 
+def _carry_released(old: behaviours.RolloutPlan, released_at: np.ndarray,
+                    new: behaviours.RolloutPlan) -> np.ndarray:
+  """Stop-sign releases of plan `old` mapped onto plan `new`'s stop lines
+  (the same agent and line position; lines new to a route start unreleased)."""
+  key = lambda lines: list(zip(lines.agent.tolist(),
+                               np.round(lines.s, 3).tolist()))
+  known = dict(zip(key(old.stop_signs), released_at.tolist()))
+  return np.array([known.get(k, np.inf) for k in key(new.stop_signs)],
+                  np.float64)
+
+
 def simulate(agents, road_map, num_steps: int, trace: int | None = None,
              trace_log: list | None = None,
-             behaviours_used=behaviours.BEHAVIOURS) -> Rollout:
+             behaviours_used=behaviours.BEHAVIOURS,
+             route_changes: dict | None = None) -> Rollout:
   """Rolls all agents forward jointly for `num_steps` steps of 0.1 s.
 
   Returns `s`, `v` `[num_steps, N]` for every agent (parked: 0). With
@@ -377,8 +406,15 @@ def simulate(agents, road_map, num_steps: int, trace: int | None = None,
   (source: the index of the behaviour in `behaviours.BEHAVIOURS`; other:
   the agent or light index, -1 for stop signs). `behaviours_used` replaces
   that tuple (a new behaviour is one more function there).
+  `route_changes` {agent index: (step, Route)} gives an agent a new route
+  from a step on (a lane change placed where it starts, keeping its arc
+  length): before that step everyone moves as without it.
   """
   moving = [i for i, a in enumerate(agents) if a.route is not None]
+  agents = list(agents)
+  changes_at = {}
+  for i, (step, route) in (route_changes or {}).items():
+    changes_at.setdefault(step, []).append((i, route))
   ag = [agents[i] for i in moving]
   plan = _plan(agents, road_map, moving, num_steps)
   params = behaviours.Params.of(ag)
@@ -394,6 +430,13 @@ def simulate(agents, road_map, num_steps: int, trace: int | None = None,
   s_hist = np.zeros((num_steps, n))
   v_hist = np.zeros((num_steps, n))
   for t in range(num_steps):
+    if t in changes_at:
+      for i, route in changes_at[t]:
+        agents[i] = dataclasses.replace(agents[i], route=route,
+                                        lane_change=None)
+      new_plan = _plan(agents, road_map, moving, num_steps)
+      released_at = _carry_released(plan, released_at, new_plan)
+      plan = new_plan
     for r, switch in switches.get(t, ()):
       for key, val in switch.items():
         if key != 'step':

@@ -20,6 +20,14 @@ def _maps():
       't_stop': maps.intersection_map(rng, arms=(0, 2, 3), signalled=False),
       'mid_block_crosswalk': maps.corridor_map(rng, n_fwd=2, n_bwd=1,
                                                crosswalk=0.5),
+      'side_streets': maps.corridor_map(rng, length=480.0, n_fwd=2, n_bwd=2,
+                                        parking=(True, True),
+                                        bike=(True, True), side_streets=True),
+      'side_streets_curved_median': maps.corridor_map(
+          rng, length=480.0, curved=True, median_width=3.0,
+          side_streets=True),
+      'junction_network': maps.intersection_map(rng, arm_length=190.0,
+                                                side_streets=True),
   }
 
 
@@ -61,8 +69,8 @@ def test_lanes_inside_drivable_area_and_bounded(name):
     # (which may shift across lanes) at least a car's half width + 0.15 m.
     dist = shapely.distance(shapely.points(lane.xy), edges)
     connectors = set(road_map.info.get('connectors', {}).values())
-    connectors.add(road_map.info.get('uturn', {}).get('lane'))
-    clearance = 1.15 if lane.id in connectors else 1.5
+    is_turn = lane.id in connectors or lane.turn != 'straight'
+    clearance = 1.15 if is_turn else 1.5
     assert dist.min() > clearance, (lane.id, lane.turn, dist.min())
     k = np.abs(polyline.curvature(lane.xy))
     assert k.max() <= 0.3, (lane.id, k.max())
@@ -157,3 +165,71 @@ def test_mid_block_crosswalk_spans_the_road_and_crosses_every_lane():
   # The walkway runs kerb to kerb: both ends lie off the drivable area.
   for end in road_map.lanes[walks[0]].xy[[0, -1]]:
     assert not road_map.area.contains(shapely.geometry.Point(end))
+
+
+@pytest.mark.parametrize('name', ['side_streets', 'side_streets_curved_median',
+                                  'junction_network'])
+def test_side_streets_join_the_lane_graph(name):
+  """Each side street is a stop-controlled T junction: its inbound lane
+  stops at a sign and turns onto the main road's lanes, its outbound lane is
+  reached by turns from them; medians leave right turns only. The main
+  road's lanes split into segments that succeed each other."""
+  road_map = MAPS[name]
+  lanes, chains = road_map.lanes, road_map.info['chains']
+  streets = [st for st in road_map.info['side_streets']
+             if st.kind == 'street']
+  assert streets and any(st.kind == 'driveway'
+                         for st in road_map.info['side_streets'])
+  assert len(road_map.stop_signs) >= len(streets)
+  shapely.prepare(road_map.area)
+  median = road_map.info.get('corridor') is None or any(
+      kind == MapType.ROAD_EDGE_MEDIAN for kind, _ in road_map.edges)
+  for st in streets:
+    inbound = lanes[st.inbound]
+    assert inbound.stop_sign
+    turns_out = [lanes[t] for t in inbound.successors]
+    turns_in = [lanes[t] for t in lanes if st.outbound in lanes[t].successors]
+    assert {t.turn for t in turns_out} == {t.turn for t in turns_in}
+    assert {t.turn for t in turns_out} == ({'right'} if median else
+                                           {'right', 'left'})
+    for turn in turns_out:
+      assert turn.priority == 0
+      assert turn.successors[0] in chains
+    for turn in turns_in:
+      assert turn.successors == [st.outbound]
+      assert [t.id for t in turns_in if t.id in lanes[
+          [p for p in chains if turn.id in lanes[p].successors][0]
+      ].successors] == [turn.id]
+    # The kerb opens onto it: its centre line lies on the drivable area.
+    assert shapely.contains_xy(road_map.area.buffer(1e-6),
+                               *st.centre_line.T).all()
+  for chain in chains.values():
+    for a, b in zip(chain[:-1], chain[1:]):
+      assert b in lanes[a].successors
+      np.testing.assert_allclose(lanes[a].xy[-1], lanes[b].xy[0], atol=1e-9)
+  assert max(len(c) for c in chains.values()) >= 3
+
+
+def test_a_map_over_the_padding_keeps_the_points_near_the_sdc():
+  """A generated map with more points than the padding is cut around the
+  SDC's path, as a real map read is; without a path it is an error."""
+  road_map = MAPS['side_streets']
+  full = assemble.roadgraph_points(road_map, 40_000)
+  num = int(np.asarray(full.valid).sum())
+  path = np.stack([np.linspace(100.0, 160.0, 61), np.full(61, -5.0)], -1)
+  cut = assemble.roadgraph_points(road_map, num // 2, sdc_path_xy=path,
+                                  keep_radius=40.0)
+  assert np.asarray(cut.valid).all()
+  xy = np.stack([np.asarray(cut.x), np.asarray(cut.y)], -1)
+  full_xy = np.stack([np.asarray(full.x), np.asarray(full.y)], -1)[
+      np.asarray(full.valid)]
+  near = lambda p: np.min(np.linalg.norm(p[:, None] - path[None], axis=-1),
+                          axis=1)
+  # Every point within 40 m of the path is kept, the farthest are not.
+  assert (near(full_xy) <= 40.0).sum() <= num // 2
+  assert near(xy).max() < near(full_xy).max()
+  kept = {tuple(p) for p in np.round(xy, 3).tolist()}
+  assert all(tuple(p) in kept for p in
+             np.round(full_xy[near(full_xy) <= 40.0], 3).tolist())
+  with pytest.raises(ValueError, match='no SDC path'):
+    assemble.roadgraph_points(road_map, num // 2)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cplanner_jax.data import datatypes, reader
-from cplanner_jax.scenarios import families, validate
+from cplanner_jax.scenarios import families, statistics, validate
 
 from tests import xla_flags
 from tests.scenarios import quality_workers
@@ -71,6 +71,7 @@ def test_scene_contents_look_like_womd(generated_scenarios):
   counts = collections.Counter()
   objects, valid_now, sdc_speed, late, early_leave = [], [], [], 0, 0
   lane_types = collections.Counter()
+  polylines, stop_signs = [], 0
   for s in generated_scenarios:
     valid = np.asarray(s.log_trajectory.valid)
     present = valid.any(1)
@@ -93,6 +94,15 @@ def test_scene_contents_look_like_womd(generated_scenarios):
     lane_types.update(set(np.asarray(rg.types)[np.asarray(rg.valid)].tolist())
                       & {datatypes.MapType.LANE_FREEWAY,
                          datatypes.MapType.LANE_BIKE_LANE})
+    near = statistics.map_contents(s)
+    polylines.append(near['lane_polylines'])
+    stop_signs += near['has_stop_sign']
+  # Street networks: side streets and driveways along every corridor and
+  # junction arm (suite 2.2; 200 validation scenes: a median of 17 lane
+  # segments within 50 m of the SDC, stop signs in 55 % of scenes; suite
+  # 2.1: 6 and 12 %; WOMD's 3 shared scenes: 53 and 33 %).
+  assert np.median(polylines) >= 10
+  assert stop_signs >= 0.3 * len(polylines)
   # Freeways and bike lanes as in WOMD (12 % and 8 % of its lanes).
   assert lane_types[datatypes.MapType.LANE_FREEWAY] >= 0.02 * len(objects)
   assert lane_types[datatypes.MapType.LANE_BIKE_LANE] >= 0.05 * len(objects)

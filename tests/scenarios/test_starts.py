@@ -27,7 +27,11 @@ def test_a_waiting_sdc_is_at_rest_now_and_moves_off_later(family):
   at the current frame in both modes, and on its way within the log in at
   least one (a yielding SDC may still be waiting at the log's end)."""
   held, moved = 0, 0
-  for seed in range(12):
+  # Seeds until four held starts (stop_sign holds in about 1 of 5: suite
+  # 2.2, 8 of seeds 0-39, 1 of seeds 0-11).
+  for seed in range(40):
+    if held >= 4:
+      break
     travelled = []
     for mode in families.MODES[family]:
       scene, xy = _rollout(family, seed, mode)
@@ -41,7 +45,6 @@ def test_a_waiting_sdc_is_at_rest_now_and_moves_off_later(family):
     if travelled:
       held += 1
       moved += max(travelled) > 5.0
-  # The waiting share is 0.4-0.5 of seeds: some of 12 must be held.
   assert held >= 3, (family, held)
   # A stop-sign SDC may find no gap in a long cross stream within the log
   # (seed 4: two cars 3 s apart at 10 m/s, one after the other).
@@ -53,7 +56,10 @@ def test_a_queue_moves_off_head_first():
   queues = 0
   for seed in range(12):
     scene = families.build('cruise', np.random.default_rng(seed), 'fast')
-    held = [a for a in scene.agents if a.hold is not None]
+    sdc = scene.agents[scene.sdc]
+    # The SDC's queue (side-street cars wait at their stop signs too).
+    held = [a for a in scene.agents if a.hold is not None and
+            a.route is sdc.route]
     if len(held) < 2:
       continue
     queues += 1
