@@ -54,6 +54,20 @@ def test_a_changed_tokenizer_is_a_new_dataset():
   assert a != b
 
 
+def test_regenerated_records_are_a_new_dataset(tmp_path):
+  """Records rewritten at the same path (a new suite version) must not be
+  read stale from the cache: the key follows the files, not the path."""
+  source = tmp_path / 'train.tfrecord'
+  source.write_bytes(b'first')
+  base = dict(sources={'train': str(source)}, record_format='auto',
+              padding=datatypes.PaddingConfig(),
+              tokenizer=tokenize.TokenizerConfig())
+  first = dataset_lib.dataset_key(**base)
+  assert dataset_lib.dataset_key(**base) == first
+  source.write_bytes(b'second, longer')
+  assert dataset_lib.dataset_key(**base) != first
+
+
 _NO_TF = '''
 import importlib.util
 import sys
@@ -137,10 +151,25 @@ def test_in_graph_tokens_equal_the_tokenizer_at_the_same_frames(
       assert int(state.timestep) == frame
       expected = tokenize.tokenize(state, static, tokenizer)
       got = jax.tree.map(lambda a: a[b, f], samples.observation)
-      for g, e in zip(jax.tree.leaves(got), jax.tree.leaves(expected)):
-        np.testing.assert_allclose(g, e, atol=1e-5)
+      _assert_tokens_close(got.tokens, expected.tokens, yaw_column=4)
+      _assert_tokens_close(got.route, expected.route, yaw_column=2)
+      for name in ('types', 'mask', 'route_mask'):
+        np.testing.assert_array_equal(getattr(got, name),
+                                      getattr(expected, name))
       checked += 1
   assert checked == 6
+
+
+def _assert_tokens_close(got, expected, yaw_column, atol=1e-5):
+  """Equal features; yaw (/ pi, in [-1, 1)) compared on the circle: a
+  heading a float's rounding from pi reads just under 1 one way and -1 the
+  other (jitted float32 against eager)."""
+  got, expected = np.asarray(got), np.asarray(expected)
+  others = np.arange(got.shape[-1]) != yaw_column
+  np.testing.assert_allclose(got[..., others], expected[..., others],
+                             atol=atol)
+  turn = got[..., yaw_column] - expected[..., yaw_column]
+  np.testing.assert_allclose((turn + 1.0) % 2.0 - 1.0, 0.0, atol=atol)
 
 
 def dataclasses_replace(obj, **changes):
