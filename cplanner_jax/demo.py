@@ -132,7 +132,7 @@ def run(num_scenarios: int, out: pathlib.Path, workers: int,
   {'summaries', 'latency', 'video'}."""
   data_dir = out / 'validation'
   manifest = data_dir / generate.MANIFEST
-  if manifest.exists() and _manifest_count(manifest) == num_scenarios:
+  if manifest.exists() and _manifest_matches(manifest, num_scenarios):
     print(f'reusing {num_scenarios} generated scenarios in {data_dir}')
   else:
     print(f'generating {num_scenarios} validation scenarios into {data_dir}')
@@ -160,8 +160,12 @@ def run(num_scenarios: int, out: pathlib.Path, workers: int,
   return result
 
 
-def _manifest_count(path: pathlib.Path) -> int:
-  return int(json.loads(path.read_text()).get('num_scenarios', -1))
+def _manifest_matches(path: pathlib.Path, num_scenarios: int) -> bool:
+  """Whether the split there is this suite version's, of that size (an
+  older version's scenarios are generated anew)."""
+  manifest = json.loads(path.read_text())
+  return (int(manifest.get('num_scenarios', -1)) == num_scenarios and
+          manifest.get('version') == generate.load_config().version)
 
 
 def main(argv=None) -> int:

@@ -476,10 +476,17 @@ RUN_FILE = 'run.json'
 
 
 def run_fingerprint(config: ml_collections.ConfigDict) -> dict:
-  """What decides the rows: a run resumes only the rows of the same one."""
+  """What decides the rows: a run resumes only the rows of the same one,
+  on the same files (records regenerated or a checkpoint retrained at the
+  same path start the run afresh)."""
   fields = ('data', 'policy', 'sim', 'metrics', 'seed')
-  return {k: config[k].to_dict() if hasattr(config[k], 'to_dict') else
-          config[k] for k in fields}
+  out = {k: config[k].to_dict() if hasattr(config[k], 'to_dict') else
+         config[k] for k in fields}
+  out['data_files'] = reader.spec_stamps(config.data.path)
+  checkpoint = config.policy.get('checkpoint', '')
+  out['checkpoint_files'] = reader.file_stamps(sorted(
+      pathlib.Path(checkpoint).rglob('*'))) if checkpoint else []
+  return out
 
 
 def _rows_name(process: int, processes: int) -> str:

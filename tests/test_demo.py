@@ -1,5 +1,7 @@
 """`make demo` end to end on a tiny suite, with the committed checkpoint."""
 
+import json
+
 import pytest
 
 from cplanner_jax import demo
@@ -35,3 +37,12 @@ def test_demo_generates_evaluates_times_renders_and_reuses(tmp_path, capsys):
   assert 'reusing 4 generated scenarios' in out
   # The evaluator finds the first run's rows and resumes after them.
   assert again['summaries']['expert_log (log)']['num_resumed'] == 4
+  # A split of another suite version is generated anew, and the rows
+  # evaluated on it are not resumed.
+  manifest = tmp_path / 'validation' / 'manifest.json'
+  old = json.loads(manifest.read_text())
+  manifest.write_text(json.dumps({**old, 'version': '0.0.1'}))
+  fresh = demo.run(4, tmp_path, workers=1, batch_size=4, runs=runs[:1],
+                   latency_runs=0, video=False)
+  assert 'generating 4 validation scenarios' in capsys.readouterr().out
+  assert fresh['summaries']['expert_log (log)']['num_resumed'] == 0

@@ -1,6 +1,7 @@
 """The batch evaluator on small generated records and the real scenario."""
 
 import json
+import os
 import pathlib
 
 import numpy as np
@@ -285,7 +286,9 @@ def test_sharded_and_unsharded_evaluation_give_identical_rows(records,
 
 def test_a_killed_evaluation_resumes_from_the_rows_written(records,
                                                            tmp_path):
-  path, _ = records
+  # Its own copy: the end rewrites it.
+  path = tmp_path / 'mine.tfrecord'
+  path.write_bytes(records[0].read_bytes())
   config = _config(tmp_path, path, batch_size=1, chunk_size=1,
                    **{'sim.agents': 'log', 'sim.num_steps': 10,
                       'policy.label': 'noisy'})
@@ -311,6 +314,13 @@ def test_a_killed_evaluation_resumes_from_the_rows_written(records,
   again = evaluate.evaluate(
       config, policy=evaluate_helpers.noisy_constant_velocity)
   assert again['num_resumed'] == 3 and again['all'] == summary['all']
+  # Records rewritten at the same path (a new suite version) are another
+  # run's data: it starts over rather than keep the old rows.
+  stat = path.stat()
+  os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
+  fresh = evaluate.evaluate(
+      config, policy=evaluate_helpers.noisy_constant_velocity)
+  assert fresh['num_resumed'] == 0 and fresh['all'] == summary['all']
 
 
 _PROCESS_SCRIPT = """

@@ -91,6 +91,27 @@ def expand_spec(spec: str | os.PathLike | Sequence) -> list[str]:
   return [spec]
 
 
+def file_stamps(paths) -> list:
+  """`[(path, size, mtime_ns)]` of the existing files among `paths`: what a
+  cache keyed on files compares, so that files rewritten at the same path
+  (records regenerated, a checkpoint retrained) read as new."""
+  stamps = []
+  for path in paths:
+    path = os.fspath(path)
+    if os.path.isfile(path):
+      stat = os.stat(path)
+      stamps.append((path, stat.st_size, stat.st_mtime_ns))
+  return stamps
+
+
+def spec_stamps(spec) -> list:
+  """`file_stamps` of a spec's files; [] when it matches nothing."""
+  try:
+    return file_stamps(expand_spec(spec))
+  except FileNotFoundError:
+    return []
+
+
 def detect_format(data: bytes) -> str:
   """'example' or 'scenario' for one record's bytes.
 

@@ -28,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 from typing import Any, Mapping
 
 import jax
@@ -158,17 +157,10 @@ def dataset_key(sources: Mapping[str, str], record_format: str,
   sources' files themselves too (size and modification time), so that
   records regenerated at the same path (a new suite version) are built
   anew rather than read stale from the cache."""
-  def files(source):
-    try:
-      paths = reader.expand_spec(source)
-    except FileNotFoundError:
-      return []
-    return [(p, os.stat(p).st_size, os.stat(p).st_mtime_ns) for p in paths
-            if os.path.exists(p)]
-
   spec = {'format_version': FORMAT_VERSION,
           'sources': {k: str(v) for k, v in sorted(sources.items())},
-          'files': {k: files(v) for k, v in sorted(sources.items())},
+          'files': {k: reader.spec_stamps(v)
+                    for k, v in sorted(sources.items())},
           'record_format': record_format,
           'padding': dataclasses.asdict(padding),
           'tokenizer': dataclasses.asdict(tokenizer)}

@@ -265,3 +265,26 @@ def test_all_way_stop_first_to_stop_goes_first_unless_courteous():
     xy1, _ = second.route.at(out.s[:, 1])
     assert np.linalg.norm(xy0 - xy1, axis=-1).min() > 4.0
   assert order == {0.0: True, 3.0: False}
+
+
+def test_a_route_change_acts_from_its_step_only():
+  """`simulate`'s route changes (how lane changes are placed) leave the
+  rollout before their step as it is without them, across lanes split into
+  segments and with traffic ahead on the lane left; after it the agent
+  drives its new route."""
+  from cplanner_jax.scenarios import assemble, families
+  scene = families.build('lead_brake', np.random.default_rng(0), 'change')
+  maps.finalize(scene.road_map)
+  sdc = scene.agents[0]
+  step = sdc.lane_change['step']
+  plain = traffic.simulate(scene.agents, scene.road_map, families.NUM_STEPS)
+  old_route = sdc.route
+  changed = assemble.rollout_scene(scene)
+  assert sdc.route is not old_route and sdc.lane_change is None
+  np.testing.assert_array_equal(changed.s[:step + 1], plain.s[:step + 1])
+  np.testing.assert_array_equal(changed.v[:step + 1], plain.v[:step + 1])
+  # It ends in the lane it changed into.
+  end = float(changed.s[-1, 0])
+  lane = int(sdc.route.lane1[min(np.searchsorted(sdc.route.s, end),
+                                 len(sdc.route.s) - 1)])
+  assert lane not in old_route.lane_ranges()

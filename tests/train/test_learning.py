@@ -11,10 +11,16 @@ from cplanner_jax.train import samples as samples_lib
 from cplanner_jax.train import trainer
 
 
+STEPS = 25
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('kind', planner_lib.KINDS)
 def test_a_few_steps_lower_the_loss(kind, train_config, tmp_path):
   train_config.planner.kind = kind
+  # The learning-rate schedule spans the steps taken (the tiny config's
+  # OneCycle lasts 4 steps, after which the rate is about 0).
+  train_config.num_train_steps = STEPS
   run = trainer.Trainer(train_config, tmp_path)
   builder = trainer.prepare_dataset(train_config)
   batch = run.global_batch(next(loader_lib.make_loader(
@@ -29,14 +35,16 @@ def test_a_few_steps_lower_the_loss(kind, train_config, tmp_path):
       step=0, deterministic=True)[0])
   state = run.init_state()
   before = float(evaluate(state.params, samples))
-  for _ in range(25):
+  for _ in range(STEPS):
     state, metrics = run.step_fn(state, batch, None)
   after = float(evaluate(state.params, samples))
   assert np.isfinite(before) and np.isfinite(after)
-  # Fixed samples, noise and times: a drop is the parameters' doing. EDM's
-  # weighted loss keeps a large part it cannot lower (8.5 % drop measured
-  # for diffusion after 25 steps), so the bar is 5 %.
-  assert after < 0.95 * before, (kind, before, after)
+  # Fixed samples, noise and times: a drop is the parameters' doing.
+  # Measured on suite 2.2.0's tiny split: diffusion 37 %, consistency 52 %,
+  # PlanT 81 %, MLP 89 %. (With the schedule over 4 of the 25 steps, as
+  # before, diffusion's rose 1 % on 2.2.0; it fell 8.5 % when that test's
+  # 5 % bar was set.)
+  assert after < 0.8 * before, (kind, before, after)
 
 
 def test_a_nan_loss_stops_the_run_naming_the_step(train_config, tmp_path):
