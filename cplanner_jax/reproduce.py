@@ -11,13 +11,28 @@ whose checkpoint is absent is listed as not run. A deterministic policy
 every seed, so with `skip_deterministic_seeds` it is evaluated once and its
 std is 0 by construction.
 
-Writes `reproduce.json` (every field of every row) and `reproduce.md`.
+A learned method may name several training runs: `training_seeds` and a
+`checkpoint` holding `{training_seed}` (e.g. `runs/cpu_consistency_seed{training_seed}`).
+Each run is evaluated at every evaluation seed; the row's mean ± std is
+then over the training runs (each run's mean over the evaluation seeds), so
+the spread says how much the recipe, not the noise draw, moves a result.
+Where a difference between two methods is within twice their larger std,
+the table calls it a tie rather than naming a best method.
+
+Writes `reproduce.json` (every field of every row), `reproduce.md`, and
+`reproduction.json` (the committed schema of `docs/results/`: per row the
+method, its size and its per-training-seed OR / CR / PR, with the command,
+the commit and the machine that produced it).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import pathlib
+import platform
+import subprocess
+import sys
 
 import jax
 import ml_collections
@@ -35,8 +50,11 @@ def is_reproduce_config(config: ml_collections.ConfigDict) -> bool:
 
 
 def evaluation_config(config: ml_collections.ConfigDict, name: str,
-                      seed: int) -> ml_collections.ConfigDict:
-  """The evaluator's config of method `name` at evaluation seed `seed`."""
+                      seed: int, training_seed: int | None = None,
+                      checkpoint: str | None = None
+                      ) -> ml_collections.ConfigDict:
+  """The evaluator's config of method `name` at evaluation seed `seed`
+  (of the training run `training_seed`, whose workdir is `checkpoint`)."""
   method = config.methods[name]
   out = ml_collections.ConfigDict(config.to_dict())
   with out.unlocked():
@@ -44,14 +62,17 @@ def evaluation_config(config: ml_collections.ConfigDict, name: str,
     del out['seeds']
     del out['skip_deterministic_seeds']
     del out['table']
+  method_dir = pathlib.Path(config.output_dir) / name
+  if training_seed is not None:
+    method_dir = method_dir / f'training_seed_{training_seed}'
   out.policy.name = method.policy
   out.policy.label = name
-  out.policy.checkpoint = method.checkpoint
+  out.policy.checkpoint = (method.checkpoint if checkpoint is None
+                           else checkpoint)
   out.policy.steps = method.steps
   out.policy.num_candidates = method.num_candidates
   out.seed = int(seed)
-  out.output_dir = str(pathlib.Path(config.output_dir) / name /
-                       f'seed_{seed}')
+  out.output_dir = str(method_dir / f'seed_{seed}')
   return out
 
 
@@ -60,6 +81,21 @@ def _stats(values: list[float]) -> dict:
   std = float(np.std(values, ddof=1)) if len(values) > 1 else 0.0
   return {'mean': float(np.mean(values)), 'std': std,
           'values': [float(v) for v in values]}
+
+
+def training_runs(method: ml_collections.ConfigDict) -> list[tuple]:
+  """`(training_seed or None, checkpoint)` of each training run of a method.
+
+  A method without `training_seeds` is one run at `method.checkpoint`.
+  """
+  seeds = tuple(method.get('training_seeds', ()) or ())
+  if not seeds:
+    return [(None, method.checkpoint)]
+  if '{training_seed}' not in method.checkpoint:
+    raise ValueError(
+        f'checkpoint={method.checkpoint!r} names training_seeds={seeds} but '
+        "has no '{training_seed}' to put them in")
+  return [(int(s), method.checkpoint.format(training_seed=s)) for s in seeds]
 
 
 def aggregate(summaries: list[dict]) -> dict:
@@ -88,25 +124,40 @@ def run(config: ml_collections.ConfigDict) -> dict:
     row = {'policy': method.policy, 'checkpoint': method.checkpoint,
            'steps': method.steps, 'num_candidates': method.num_candidates,
            'budget': method.budget, 'size': method.size}
-    if (method.policy in evaluate_lib.LEARNED_KINDS and
-        not pathlib.Path(method.checkpoint).exists()):
+    runs = training_runs(method)
+    learned = method.policy in evaluate_lib.LEARNED_KINDS
+    missing = [path for _, path in runs
+               if learned and not pathlib.Path(path).exists()]
+    if missing:
       row.update(status='not run',
                  reason=f'no checkpoint at config.methods.{name}.checkpoint='
-                        f'{method.checkpoint!r}')
+                        f'{missing[0]!r}')
       print(f'reproduce: {name}: not run ({row["reason"]})')
       rows[name] = row
       continue
     run_seeds = seeds
     if config.skip_deterministic_seeds and method.policy in DETERMINISTIC:
       run_seeds = seeds[:1]
-    summaries = []
-    for seed in run_seeds:
-      print(f'reproduce: {name}, seed {seed}')
-      summaries.append(evaluate_lib.evaluate(
-          evaluation_config(config, name, seed)))
+    per_run = []
+    for training_seed, checkpoint in runs:
+      summaries = []
+      for seed in run_seeds:
+        label = '' if training_seed is None else (
+            f', training seed {training_seed}')
+        print(f'reproduce: {name}{label}, seed {seed}')
+        summaries.append(evaluate_lib.evaluate(evaluation_config(
+            config, name, seed, training_seed, checkpoint)))
+      per_run.append((training_seed, checkpoint, summaries))
     row.update(status='run', seeds=run_seeds,
-               num_scenarios=summaries[0]['num_scenarios'],
-               **aggregate(summaries))
+               num_scenarios=per_run[0][2][0]['num_scenarios'])
+    if runs[0][0] is None:
+      row.update(aggregate(per_run[0][2]))
+    else:
+      row['per_training_seed'] = [
+          {'seed': training_seed, 'checkpoint': checkpoint,
+           **aggregate(summaries)}
+          for training_seed, checkpoint, summaries in per_run]
+      row.update(aggregate_training_runs(row['per_training_seed']))
     rows[name] = row
   result = {'data': config.data.path, 'max_scenarios':
             config.data.max_scenarios, 'agents': config.sim.agents,
@@ -116,8 +167,91 @@ def run(config: ml_collections.ConfigDict) -> dict:
   if jax.process_index() == 0:
     (out_dir / 'reproduce.json').write_text(json.dumps(result, indent=2))
     (out_dir / 'reproduce.md').write_text(table + '\n')
+    (out_dir / 'reproduction.json').write_text(
+        json.dumps(committed_schema(result), indent=2) + '\n')
   print(table)
   return result
+
+
+def aggregate_training_runs(runs: list[dict]) -> dict:
+  """Mean and std over training runs of each run's mean over evaluation
+  seeds; `eval_std` is the runs' mean std over evaluation seeds."""
+  out = {}
+  for group in ('all', 'intention_mean'):
+    out[group] = {}
+    for k in METRICS:
+      stats = _stats([run[group][k]['mean'] for run in runs])
+      stats['eval_std'] = float(np.mean([run[group][k]['std']
+                                         for run in runs]))
+      out[group][k] = stats
+  return out
+
+
+# Lower is better for these; higher for the rest.
+_LOWER_IS_BETTER = ('OR', 'CR', 'failure')
+
+
+def verdicts(result: dict, metrics=('OR', 'CR', 'PR')) -> dict:
+  """Per metric, the best learned method where it beats every other by more
+  than twice the larger of the two stds, else the tie of the methods within
+  that margin of the best. Reference policies (expert, constant velocity)
+  are not candidates."""
+  rows = {name: row for name, row in result['methods'].items()
+          if row['status'] == 'run' and row['size'] != 'reference'}
+  out = {}
+  for k in metrics:
+    if not rows:
+      break
+    sign = 1.0 if k in _LOWER_IS_BETTER else -1.0
+    best = min(rows, key=lambda n: sign * rows[n]['all'][k]['mean'])
+    b = rows[best]['all'][k]
+    tied = [n for n in rows if n != best and
+            sign * (rows[n]['all'][k]['mean'] - b['mean']) <=
+            2 * max(b['std'], rows[n]['all'][k]['std'])]
+    out[k] = ({'best': best} if not tied else
+              {'tie': sorted([best] + tied)})
+  return out
+
+
+def provenance() -> dict:
+  """What produced a table: the command, the commit and the machine."""
+  try:
+    commit = subprocess.run(['git', 'rev-parse', 'HEAD'], capture_output=True,
+                            text=True, check=True,
+                            cwd=pathlib.Path(__file__).parent).stdout.strip()
+  except (OSError, subprocess.CalledProcessError):
+    commit = 'unknown (not a git checkout)'
+  devices = jax.devices()
+  return {'command': 'python -m cplanner_jax.evaluate ' + ' '.join(
+              sys.argv[1:]),
+          'commit': commit,
+          'machine': f'{platform.machine()}, {os.cpu_count()} CPU cores, '
+                     f'{len(devices)} x {devices[0].device_kind} '
+                     f'({devices[0].platform}), jax {jax.__version__}'}
+
+
+def committed_schema(result: dict) -> dict:
+  """The table in the schema committed under `docs/results/`."""
+  rows = []
+  for name, row in result['methods'].items():
+    entry = {'method': name, 'size': row['size'], 'policy': row['policy'],
+             'budget': row['budget'], 'status': row['status']}
+    if row['status'] == 'run':
+      runs = row.get('per_training_seed') or [
+          {'seed': None, **{g: row[g] for g in ('all', 'intention_mean')}}]
+      entry['per_training_seed'] = [
+          {'seed': run['seed'],
+           **{k: run['all'][k]['mean'] for k in ('OR', 'CR', 'PR', 'mAR')},
+           'eval_std': {k: run['all'][k]['std'] for k in ('OR', 'CR', 'PR')}}
+          for run in runs]
+      entry.update({k: {'mean': row['all'][k]['mean'],
+                        'std': row['all'][k]['std']}
+                    for k in ('OR', 'CR', 'PR', 'mAR')})
+    rows.append(entry)
+  return {'rows': rows, 'verdicts': verdicts(result),
+          'data': result['data'], 'max_scenarios': result['max_scenarios'],
+          'agents': result['agents'], 'evaluation_seeds': result['seeds'],
+          'units': 'percent', **provenance()}
 
 
 def _cell(stats: dict, std: bool = True) -> str:
@@ -129,8 +263,8 @@ def _cell(stats: dict, std: bool = True) -> str:
 def format_markdown(result: dict) -> str:
   """The paper's table shape: OR / CR / PR (mean ± std), mAR, and the
   intention-class means, one row per method."""
-  head = ('| method | size | seeds | OR (%) | CR (%) | PR (%) | mAR (%) | '
-          'intent. OR | intent. CR | intent. PR | budget |')
+  head = ('| method | size | training seeds | OR (%) | CR (%) | PR (%) | '
+          'mAR (%) | intent. OR | intent. CR | intent. PR | budget |')
   lines = [head, '|' + '---|' * (head.count('|') - 1)]
   for name, row in result['methods'].items():
     if row['status'] != 'run':
@@ -139,8 +273,26 @@ def format_markdown(result: dict) -> str:
       continue
     a, c = row['all'], row['intention_mean']
     lines.append(
-        f'| {name} | {row["size"]} | {len(row["seeds"])} | {_cell(a["OR"])} |'
+        f'| {name} | {row["size"]} | {_training_seeds(row)} | '
+        f'{_cell(a["OR"])} |'
         f' {_cell(a["CR"])} | {_cell(a["PR"])} | {_cell(a["mAR"], False)} | '
         f'{_cell(c["OR"], False)} | {_cell(c["CR"], False)} | '
         f'{_cell(c["PR"], False)} | {row["budget"]} |')
+  lines.append('')
+  for k, verdict in verdicts(result).items():
+    lines.append(f'- {k}: ' + (f'best: {verdict["best"]}' if 'best' in verdict
+                               else 'tie: ' + ', '.join(verdict['tie'])))
+  per_seed = [(name, run) for name, row in result['methods'].items()
+              for run in row.get('per_training_seed', ())]
+  if per_seed:
+    lines += ['', '| method | training seed | OR (%) | CR (%) | PR (%) |',
+              '|---|---|---|---|---|']
+    lines += [f'| {name} | {run["seed"]} | {_cell(run["all"]["OR"])} | '
+              f'{_cell(run["all"]["CR"])} | {_cell(run["all"]["PR"])} |'
+              for name, run in per_seed]
   return '\n'.join(lines)
+
+
+def _training_seeds(row: dict) -> str:
+  runs = row.get('per_training_seed')
+  return ', '.join(str(r['seed']) for r in runs) if runs else '1 run'

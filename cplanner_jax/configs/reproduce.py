@@ -36,10 +36,13 @@ PAPER_BUDGET = 'paper size, 20 epochs x 256 (accelerator)'
 
 def _method(policy: str, checkpoint: str = '', steps=None,
             num_candidates: int = 1, budget: str = '',
-            size: str = 'demo') -> ml_collections.ConfigDict:
+            size: str = 'demo', training_seeds=()) -> ml_collections.ConfigDict:
   method = ml_collections.ConfigDict()
   method.policy = policy
+  # With training_seeds, `checkpoint` holds '{training_seed}' and the row is
+  # the mean ± std over those training runs.
   method.checkpoint = checkpoint
+  method.training_seeds = tuple(training_seeds)
   method.steps = ml_collections.config_dict.placeholder(int)
   if steps is not None:
     method.steps = steps

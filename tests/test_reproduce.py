@@ -1,0 +1,106 @@
+"""The reproduction runner's bookkeeping: training runs, their spread, the
+verdicts and the committed schema. The evaluator is replaced by a table of
+known summaries, so every number checked here is computed by hand."""
+
+import json
+
+import numpy as np
+import pytest
+
+from cplanner_jax import reproduce
+from cplanner_jax.configs import reproduce as reproduce_config
+
+
+def _summary(or_, cr, pr):
+  values = {'OR': or_, 'CR': cr, 'PR': pr, 'mAR': 100 - or_ - cr,
+            'failure': or_ + cr}
+  return {'all': dict(values), 'intention_mean': dict(values),
+          'num_scenarios': 10}
+
+
+# (checkpoint, evaluation seed) -> (OR, CR, PR)
+_KNOWN = {
+    ('runs/a_seed0', 0): (10.0, 2.0, 90.0), ('runs/a_seed0', 1): (12.0, 4.0, 92.0),
+    ('runs/a_seed1', 0): (18.0, 6.0, 94.0), ('runs/a_seed1', 1): (20.0, 8.0, 96.0),
+    ('runs/b_seed0', 0): (1.0, 1.0, 99.0), ('runs/b_seed0', 1): (1.0, 1.0, 99.0),
+    ('runs/b_seed1', 0): (3.0, 1.0, 97.0), ('runs/b_seed1', 1): (3.0, 1.0, 97.0),
+}
+
+
+@pytest.fixture
+def result(tmp_path, monkeypatch):
+  config = reproduce_config.get_config()
+  config.seeds = (0, 1)
+  config.output_dir = str(tmp_path / 'out')
+  config.table = ('a', 'b')
+  for name in ('a', 'b'):
+    config.methods[name] = reproduce_config._method(  # pylint: disable=protected-access
+        'consistency', f'runs/{name}_seed{{training_seed}}', steps=1,
+        training_seeds=(0, 1))
+  seen = []
+
+  def fake_evaluate(eval_config):
+    key = (eval_config.policy.checkpoint, eval_config.seed)
+    seen.append((key, eval_config.output_dir))
+    return _summary(*_KNOWN[key])
+
+  monkeypatch.setattr(reproduce.evaluate_lib, 'evaluate', fake_evaluate)
+  monkeypatch.setattr(reproduce.pathlib.Path, 'exists', lambda self: True)
+  out = reproduce.run(config)
+  return out, seen, tmp_path / 'out'
+
+
+def test_every_training_run_is_evaluated_at_every_seed(result):
+  _, seen, out = result
+  assert sorted(key for key, _ in seen) == sorted(_KNOWN)
+  # Each run writes to its own directory, so none resumes another's rows.
+  assert len({path for _, path in seen}) == len(_KNOWN)
+  assert str(out / 'a' / 'training_seed_1' / 'seed_0') in {p for _, p in seen}
+
+
+def test_the_spread_is_over_training_runs(result):
+  rows = result[0]['methods']
+  a = rows['a']['all']['OR']
+  # Run means over evaluation seeds: 11 and 19.
+  assert a['values'] == [11.0, 19.0]
+  assert a['mean'] == pytest.approx(15.0)
+  assert a['std'] == pytest.approx(np.std([11.0, 19.0], ddof=1))
+  # Within a run the evaluation seeds differ by 2: std sqrt(2).
+  assert a['eval_std'] == pytest.approx(np.sqrt(2.0))
+  per_seed = rows['a']['per_training_seed']
+  assert [r['seed'] for r in per_seed] == [0, 1]
+  assert per_seed[1]['all']['CR']['mean'] == pytest.approx(7.0)
+
+
+def test_verdicts_name_a_best_only_beyond_twice_the_std(result):
+  verdicts = reproduce.verdicts(result[0])
+  # OR: b (2 ± 1.41) against a (15 ± 5.66): 13 > 2 x 5.66.
+  assert verdicts['OR'] == {'best': 'b'}
+  # PR: a 93 ± 2.83 against b 98 ± 1.41: 5 <= 2 x 2.83, a tie.
+  assert verdicts['PR'] == {'tie': ['a', 'b']}
+
+
+def test_the_committed_schema(result):
+  _, _, out = result
+  written = json.loads((out / 'reproduction.json').read_text())
+  assert [row['method'] for row in written['rows']] == ['a', 'b']
+  b = written['rows'][1]
+  assert b['size'] == 'demo'
+  assert b['per_training_seed'] == [
+      {'seed': 0, 'OR': 1.0, 'CR': 1.0, 'PR': 99.0, 'mAR': 98.0,
+       'eval_std': {'OR': 0.0, 'CR': 0.0, 'PR': 0.0}},
+      {'seed': 1, 'OR': 3.0, 'CR': 1.0, 'PR': 97.0, 'mAR': 96.0,
+       'eval_std': {'OR': 0.0, 'CR': 0.0, 'PR': 0.0}}]
+  assert b['OR'] == {'mean': 2.0, 'std': pytest.approx(np.sqrt(2.0))}
+  for field in ('command', 'commit', 'machine'):
+    assert written[field]
+  table = (out / 'reproduce.md').read_text()
+  assert '| a | demo | 0, 1 | 15.00 ± 5.66 |' in table
+  assert '- PR: tie: a, b' in table
+
+
+def test_a_checkpoint_without_its_seed_placeholder_is_an_error():
+  method = reproduce_config._method('consistency', 'runs/a', steps=1,  # pylint: disable=protected-access
+                                    training_seeds=(0, 1))
+  with pytest.raises(ValueError, match='training_seed'):
+    reproduce.training_runs(method)
