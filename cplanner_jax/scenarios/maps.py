@@ -694,6 +694,14 @@ def corridor_map(rng, *, length=320.0, curved=False, n_fwd=2, n_bwd=2,
   # Drivable area and medians; side streets get kerb fillets (closed before
   # the medians are cut out, so that closing cannot fill them).
   area = _strip(ref, left_edge, right_edge)
+  if not area.is_valid:
+    # The 0.6 pi cap in `_reference_line` bounds only the total turn: an arc
+    # can still loop (e.g. -270 deg then +155 deg) and lay the road across
+    # itself, where no junction is modelled and GEOS cannot union the side
+    # streets with it. Refused (the generator resamples) rather than
+    # repaired, so that every road that does not cross itself is unchanged.
+    raise ValueError('corridor_map: the road crosses itself; '
+                     f'{shapely.is_valid_reason(area)}')
   if side_strips:
     area = _close(ops.unary_union([area, *side_strips]))
   medians = geometry.Polygon()
