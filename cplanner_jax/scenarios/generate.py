@@ -14,7 +14,10 @@ decision) is drawn from a separate stream so that it does not perturb the
 scene. Each candidate is validated with the simulator's metrics
 (`validate.py`), and must carry at least `config.min_num_objects` objects; it
 is resampled (attempt + 1) until it passes, and the manifest records the
-rejection rate per family.
+rejection rate per family. A candidate whose build, assembly or validation
+raises is resampled the same way (its scene alone, never the run), and the
+manifest lists each such exception by scenario index ('candidate_errors');
+`config.max_attempts` failures in a row end the run with an error.
 """
 
 from __future__ import annotations
@@ -96,13 +99,30 @@ def family_of(scenario_id_str: str) -> str | None:
   return by_code.get(code) if scenario_id_str.startswith('gen-') else None
 
 
+def _error_text(error: Exception) -> str:
+  """`'Type: message'` of a candidate's exception, for the manifest."""
+  return f'{type(error).__name__}: {error}'[:300]
+
+
 def generate_one(family: str, split: str, seed: int, index: int, config,
                  mode: str | None = None, validate_fn=None):
   """Generates one validated scenario.
 
+  Every candidate that fails is resampled from the next attempt of this
+  scenario's own stream, up to `config.max_attempts`: one the validator or
+  the object count rejects, one whose build, assembly or validation refuses
+  it with a ValueError (the generator's own refusals, e.g. the SDC leaves
+  its route), and one that raises any other exception (so that one rare
+  geometry failure cannot end a long suite run; `errors` keeps its text).
+
   Returns:
-    `(scenario, info)` with info keys family, mode, attempts, rejections
-    (reason -> count).
+    `(scenario, info)` with info keys index, family, mode, attempts,
+    rejections (reason -> count; a ValueError's reason is its stage and
+    message, another exception's its stage and type) and errors (one
+    `{'attempt', 'stage', 'error'}` per non-ValueError exception).
+  Raises:
+    RuntimeError: `config.max_attempts` candidates in a row failed (chained
+      to the last exception, if any).
   """
   if validate_fn is None:
     from cplanner_jax.scenarios import validate as validate_lib
@@ -111,35 +131,52 @@ def generate_one(family: str, split: str, seed: int, index: int, config,
       max_num_objects=config.max_num_objects,
       max_num_roadgraph_points=config.max_num_roadgraph_points,
       num_traffic_lights=config.num_traffic_lights)
-  rejections = {}
+  rejections, errors = {}, []
+  last_error = None
+
+  def reject(reason):
+    rejections[reason] = rejections.get(reason, 0) + 1
+
   for attempt in range(config.max_attempts):
     rng, mode_rng = scenario_rngs(config.version, split, seed, index, attempt)
     chosen = mode or families.MODES[family][int(mode_rng.integers(
         len(families.MODES[family])))]
-    scene = families.build(family, rng, chosen)
+    stage = 'build'
     try:
+      scene = families.build(family, rng, chosen)
+      stage = 'assemble'
       out = assemble.rollout_scene(scene)
       scenario = assemble.to_scenario(scene, out,
                                       scenario_id(split, seed, index, family),
                                       rng,
                                       padding)
-    except ValueError as e:  # e.g. the SDC leaves its route: resample
-      reason = 'assemble:' + str(e).split(';')[0][:40]
-      rejections[reason] = rejections.get(reason, 0) + 1
+      num_objects = int(np.asarray(scenario.log_trajectory.valid).any(1).sum())
+      if num_objects < config.min_num_objects:
+        reject('too_few_objects')
+        continue
+      stage = 'validate'
+      verdict = validate_fn(scenario)
+    except ValueError as e:  # a refusal, e.g. the SDC leaves its route
+      last_error = e
+      reject(f'{stage}:' + str(e).split(';')[0][:40])
       continue
-    num_objects = int(np.asarray(scenario.log_trajectory.valid).any(1).sum())
-    if num_objects < config.min_num_objects:
-      reason = 'too_few_objects'
-      rejections[reason] = rejections.get(reason, 0) + 1
+    except Exception as e:  # pylint: disable=broad-except
+      last_error = e
+      reject(f'{stage}:{type(e).__name__}')
+      errors.append({'attempt': attempt, 'stage': stage,
+                     'error': _error_text(e)})
       continue
-    verdict = validate_fn(scenario)
     if verdict.ok:
-      return scenario, {'family': family, 'mode': chosen,
-                        'attempts': attempt + 1, 'rejections': rejections}
-    rejections[verdict.reason] = rejections.get(verdict.reason, 0) + 1
+      return scenario, {'index': index, 'family': family, 'mode': chosen,
+                        'attempts': attempt + 1, 'rejections': rejections,
+                        'errors': errors}
+    reject(verdict.reason)
+  last = (f'; last error: {_error_text(last_error)}' if last_error is not None
+          else '')
   raise RuntimeError(
-      f'{family} scenario {index} of split {split} (seed {seed}) failed '
-      f'validation {config.max_attempts} times: {rejections}')
+      f'{family} scenario {index} of split {split} (seed {seed}) was '
+      f'rejected {config.max_attempts} times in a row (config.max_attempts): '
+      f'{rejections}{last}') from last_error
 
 
 _WORKER = {}
@@ -236,8 +273,10 @@ def write_split(split: str, num_scenarios: int, seed: int, out, *,
 
 
 def build_manifest(split, seed, config, infos, paths, shards) -> dict:
-  counts, modes, attempts, rejections = {}, {}, {}, {}
+  counts, modes, attempts, rejections, errors = {}, {}, {}, {}, []
   for info in infos:
+    errors += [{'index': info['index'], 'family': info['family'], **e}
+               for e in info['errors']]
     f = info['family']
     counts[f] = counts.get(f, 0) + 1
     modes.setdefault(f, {})
@@ -264,6 +303,8 @@ def build_manifest(split, seed, config, infos, paths, shards) -> dict:
                          for f in sorted(counts)},
       'rejection_reasons': {f: dict(sorted(r.items()))
                             for f, r in sorted(rejections.items())},
+      # Candidates that raised (not a ValueError refusal) and were resampled.
+      'candidate_errors': errors,
       'config': json.loads(config.to_json()),
   }
 

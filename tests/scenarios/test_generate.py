@@ -177,3 +177,85 @@ def test_plot_scenario_renders(tmp_path, suite_config):
   scene_plot.plot_roadgraph(ax, scenario.roadgraph_points, frame=(0, 0, 0))
   assert len(ax.lines) > 10
   plt.close(fig)
+
+
+def _raise_on_first_draw(monkeypatch, config, split, seed, index):
+  """Makes `families.build` raise on attempt 0 of scenario `index` only.
+
+  The candidate is recognised by its generator's state, so the failure
+  follows the scenario's stream, not the order the builds are called in.
+  """
+  first = generate.scenario_rngs(config.version, split, seed, index, 0)[0]
+  target = first.bit_generator.state
+  real_build = families.build
+
+  def build(family, rng, mode):
+    if rng.bit_generator.state == target:
+      raise RuntimeError(f'injected failure of scenario {index}')
+    return real_build(family, rng, mode)
+
+  monkeypatch.setattr(families, 'build', build)
+
+
+def test_a_failing_candidate_is_resampled_from_its_own_stream(
+    tmp_path, monkeypatch, suite_config):
+  """A candidate that raises is resampled (attempt + 1), listed in the
+  manifest by index with its error, and changes no other scenario; the
+  result does not depend on which scenarios are generated with it."""
+  from cplanner_jax.data import tfrecord, writer
+  plain = [generate.generate_one(f, 'test', 11, i, suite_config)
+           for i, f in enumerate(('unprotected_left', 'right_turn'))]
+  # The injected failure must hit a candidate that would have been kept.
+  assert plain[1][1]['attempts'] == 1
+  _raise_on_first_draw(monkeypatch, suite_config, 'test', 11, 1)
+  manifest = generate.write_split('test', 2, 11, tmp_path, shards=1,
+                                  workers=1, config=suite_config)
+  records = [r.data for r in tfrecord.iter_records(
+      tmp_path / 'test.tfrecord-00000-of-00001')]
+  assert records[0] == writer.encode_scenario(plain[0][0])
+  assert records[1] != writer.encode_scenario(plain[1][0])
+  alone, info = next(generate.generate('test', 1, 11, suite_config, start=1))
+  assert records[1] == writer.encode_scenario(alone)
+  assert info['attempts'] >= 2
+  assert info['rejections']['build:RuntimeError'] == 1
+  assert manifest['candidate_errors'] == [{
+      'index': 1, 'family': 'right_turn', 'attempt': 0, 'stage': 'build',
+      'error': 'RuntimeError: injected failure of scenario 1'}]
+  assert manifest['rejection_reasons']['right_turn']['build:RuntimeError'] == 1
+  assert manifest['rejection_rate']['right_turn'] > 0
+  assert manifest['rejection_rate']['unprotected_left'] == 0
+  written = json.loads((tmp_path / 'manifest.json').read_text())
+  assert written['candidate_errors'] == manifest['candidate_errors']
+
+
+def test_a_scenario_that_always_fails_ends_the_run_with_its_error(
+    monkeypatch, suite_config):
+  config = suite_config.copy_and_resolve_references()
+  config.max_attempts = 3
+
+  def build(family, rng, mode):
+    raise KeyError('no such lane')
+
+  monkeypatch.setattr(families, 'build', build)
+  with pytest.raises(RuntimeError, match=r"rejected 3 times in a row.*"
+                     r"'build:KeyError': 3.*last error: KeyError") as caught:
+    generate.generate_one('cruise', 'train', 0, 0, config)
+  assert isinstance(caught.value.__cause__, KeyError)
+
+
+def test_a_road_crossing_itself_is_resampled(suite_config):
+  """Validation seed 13, scenario 150 (lead_brake) drew a reference line
+  with a -270 deg arc: its road crossed itself and the side streets' union
+  raised GEOS's 'side location conflict'. Now that candidate is refused
+  and the scenario resampled."""
+  schedule = generate.family_schedule(dict(suite_config.family_weights), 151)
+  assert schedule[150] == 'lead_brake'
+  rng, _ = generate.scenario_rngs(suite_config.version, 'validation', 13,
+                                  150, 0)
+  with pytest.raises(ValueError, match='the road crosses itself'):
+    families.build('lead_brake', rng, 'change')
+  scenario, info = generate.generate_one('lead_brake', 'validation', 13, 150,
+                                         suite_config)
+  assert info['rejections']['build:corridor_map: the road crosses itself'] == 1
+  assert info['errors'] == []
+  assert scenario.id == 'gen-va-13-150-lb'
