@@ -635,7 +635,8 @@ def main(argv):
       reproduce.run(config)
     else:
       evaluate(config)
-  except (NoScenariosError, CheckpointError, FileNotFoundError) as error:
+  except (NoScenariosError, CheckpointError, FileNotFoundError,
+          checkpoint.CheckpointRestoreError) as error:
     raise SystemExit(f'evaluate: {error}') from None
 
 

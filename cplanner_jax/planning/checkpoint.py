@@ -20,8 +20,11 @@ complete, so a run killed mid-save leaves the previous checkpoints intact.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import pathlib
+import re
 from typing import Any
 
 import ml_collections
@@ -36,21 +39,100 @@ CHECKPOINTS = 'checkpoints'
 BEST = 'best'
 
 
-def manager(directory: pathlib.Path, *, max_to_keep: int,
+class CheckpointRestoreError(RuntimeError):
+  """A checkpoint step on disk could not be read back (a damaged or
+  partial file); the message names the step directory, the file and what
+  to do."""
+
+
+class _DropReadOnlyNotice(logging.Filter):
+  """Orbax logs 'Given directory is read only' at WARNING for every
+  read-only manager: the read-only mode is this module's choice for
+  loading, nothing a user can act on."""
+
+  def filter(self, record: logging.LogRecord) -> bool:
+    return not record.getMessage().startswith('Given directory is read only')
+
+
+@contextlib.contextmanager
+def _without_read_only_notice():
+  absl_logger = logging.getLogger('absl')
+  notice = _DropReadOnlyNotice()
+  absl_logger.addFilter(notice)
+  try:
+    yield
+  finally:
+    absl_logger.removeFilter(notice)
+
+
+def manager(directory: pathlib.Path, *, max_to_keep: int | None,
             best_metric: str | None = None, best_mode: str = 'min',
             items: tuple[str, ...] = ('state', 'loader', 'ema'),
             read_only: bool = False) -> ocp.CheckpointManager:
   """A synchronous CheckpointManager (saves complete before training goes
-  on, so a checkpoint on disk is always whole)."""
+  on, so a checkpoint on disk is always whole); `read_only` for loading
+  (it keeps every step and saves none)."""
   best_fn = None
   if best_metric is not None:
     best_fn = lambda metrics: float(metrics[best_metric])
+  # Read-only managers get the options Orbax would force on them anyway
+  # (keep all, save never), so that it does not warn that it changed them.
   options = ocp.CheckpointManagerOptions(
-      max_to_keep=max_to_keep, create=not read_only, read_only=read_only,
+      max_to_keep=None if read_only else max_to_keep,
+      save_interval_steps=0 if read_only else 1,
+      create=not read_only, read_only=read_only,
       best_fn=best_fn, best_mode=best_mode,
       enable_async_checkpointing=False)
-  return ocp.CheckpointManager(directory.absolute(), item_names=items,
-                               options=options)
+  with _without_read_only_notice():
+    return ocp.CheckpointManager(directory.absolute(), item_names=items,
+                                 options=options)
+
+
+def restore(mngr: ocp.CheckpointManager, step: int, args, remedy: str):
+  """`mngr.restore(step, args)`, a failure to read the files raised as a
+  CheckpointRestoreError naming the step directory, the damaged file where
+  Orbax's message names one, the steps on disk and `remedy` (what the
+  caller's user can do instead).
+  """
+  try:
+    return mngr.restore(step, args=args)
+  except Exception as error:  # pylint: disable=broad-except
+    # Orbax and TensorStore raise ValueError, OSError, KeyError, ... for a
+    # damaged step depending on which file and how; all mean the same here.
+    step_dir = pathlib.Path(mngr.directory) / str(step)
+    damaged = _damaged_file(step_dir, error)
+    damaged = (f'the file {damaged}' if damaged
+               else f'a file under {step_dir}')
+    raise CheckpointRestoreError(
+        f'checkpoint {step_dir} cannot be restored: {damaged} is damaged or '
+        f'incomplete ({type(error).__name__}: {_first_line(error)}). Steps '
+        f'on disk in {step_dir.parent}: {sorted(mngr.all_steps())}. '
+        f'{remedy}') from error
+
+
+def _damaged_file(step_dir: pathlib.Path, error: Exception
+                  ) -> pathlib.Path | None:
+  """The file of `step_dir` a restore failed on: the one TensorStore's
+  message quotes, else the first of Orbax's JSON files that does not parse
+  (a Python error from reading one names no file)."""
+  for quoted in re.findall(r'"([^"]+)"', str(error)):
+    path = pathlib.Path(quoted)
+    if path.is_file() and path.is_relative_to(step_dir):
+      return path
+  for path in sorted(step_dir.rglob('*')):
+    if (not path.is_file() or path.name == 'commit_success.txt' or
+        path.suffix == '.ocdbt' or path.parent.name == 'd'):
+      continue  # not JSON: TensorStore's data and Orbax's commit markers
+    try:
+      json.loads(path.read_bytes().decode('utf-8'))
+    except (UnicodeDecodeError, ValueError):
+      return path
+  return None
+
+
+def _first_line(error: Exception) -> str:
+  text = str(error).strip()
+  return text.splitlines()[0][:300] if text else repr(error)
 
 
 def generative_config(config: ml_collections.ConfigDict
@@ -93,6 +175,8 @@ def load_planner(path: str | pathlib.Path, field: str = 'checkpoint'):
 
   Raises:
     FileNotFoundError: naming `path` and `field`.
+    CheckpointRestoreError: the chosen step does not read back (naming it,
+      the file and `field`).
   """
   path = pathlib.Path(path)
   try:
@@ -105,9 +189,35 @@ def load_planner(path: str | pathlib.Path, field: str = 'checkpoint'):
   planner = make_planner(config.planner, tokenizer)
   mngr = manager(directory, max_to_keep=1, items=('ema',), read_only=True)
   step = mngr.latest_step()
-  restored = mngr.restore(step, args=ocp.args.Composite(
-      ema=ocp.args.StandardRestore()))
+  restored = restore(mngr, step, ocp.args.Composite(
+      ema=ocp.args.StandardRestore()),
+                     _load_remedy(workdir, directory, mngr, step, field))
   return planner, restored['ema'], config
+
+
+def _load_remedy(workdir: pathlib.Path, directory: pathlib.Path,
+                 mngr: ocp.CheckpointManager, step: int, field: str) -> str:
+  """What a user can do when `load_planner`'s step does not read back."""
+  step_dir = directory.absolute() / str(step)
+  earlier = [s for s in mngr.all_steps() if s < step]
+  others = (sorted(int(p.name) for p in (workdir / CHECKPOINTS).iterdir()
+                   if p.name.isdigit())
+            if directory.name == BEST and (workdir / CHECKPOINTS).is_dir()
+            else [])
+  if earlier:
+    instead = f'step {max(earlier)} of {directory}'
+  elif others:
+    instead = f'step {max(others)} of {workdir / CHECKPOINTS}'
+  else:
+    instead = None
+  if instead is None:
+    return (f'{field}={str(workdir)!r} has no other step: restore the '
+            'workdir from a copy (the committed ones: `git checkout -- '
+            'checkpoints/`) or retrain it.')
+  return (f'Move {step_dir} out of {directory} and {field}='
+          f'{str(workdir)!r} loads {instead}; or restore the workdir from a '
+          'copy (the committed ones: `git checkout -- checkpoints/`), or '
+          'retrain it.')
 
 
 def as_dict(tree: Any) -> Any:

@@ -24,10 +24,12 @@ def main(argv):
   del argv
   cli.quiet_logging()
   cli.initialize_distributed()
+  from cplanner_jax.planning import checkpoint  # pylint: disable=g-import-not-at-top
   from cplanner_jax.train import trainer  # pylint: disable=g-import-not-at-top
   try:
     trainer.train(flags.FLAGS.config, flags.FLAGS.workdir)
-  except (trainer.TrainingDivergedError, FileNotFoundError) as error:
+  except (trainer.TrainingDivergedError, checkpoint.CheckpointRestoreError,
+          FileNotFoundError) as error:
     raise SystemExit(str(error)) from None
 
 

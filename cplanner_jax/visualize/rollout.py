@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import warnings
 
 import matplotlib
 
@@ -207,10 +208,15 @@ def write_video(images: list[np.ndarray], path: pathlib.Path, fps: int
   # Even sizes for yuv420p; macro_block_size 1 keeps the figure's size.
   h, w = images[0].shape[:2]
   images = [im[:h - h % 2, :w - w % 2] for im in images]
-  with imageio.get_writer(path, fps=fps, codec='libx264',
-                          macro_block_size=1, pixelformat='yuv420p') as out:
-    for image in images:
-      out.append_data(image)
+  with warnings.catch_warnings():
+    # JAX warns at every fork that the child may deadlock; imageio-ffmpeg's
+    # child only execs ffmpeg, which runs no JAX.
+    warnings.filterwarnings('ignore', message=r'os\.fork\(\) was called',
+                            category=RuntimeWarning)
+    with imageio.get_writer(path, fps=fps, codec='libx264',
+                            macro_block_size=1, pixelformat='yuv420p') as out:
+      for image in images:
+        out.append_data(image)
   return path
 
 

@@ -1,0 +1,89 @@
+"""Loading a checkpoint: a damaged one says which file and what to do; a
+sound one loads without Orbax's or JAX's notices a user cannot act on."""
+
+import logging
+import pathlib
+import shutil
+import warnings
+
+import jax
+import numpy as np
+import pytest
+
+from cplanner_jax.planning import checkpoint
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DEMO = ROOT / 'checkpoints' / 'demo'
+
+
+def _damaged_copy(tmp_path: pathlib.Path, relative: str) -> pathlib.Path:
+  """A copy of the demo checkpoint with bytes 10..29 of one file
+  overwritten; returns the workdir."""
+  workdir = tmp_path / 'demo'
+  shutil.copytree(DEMO, workdir)
+  path = workdir / relative
+  raw = bytearray(path.read_bytes())
+  raw[10:30] = b'\xff' * 20
+  path.write_bytes(bytes(raw))
+  return workdir
+
+
+def test_a_damaged_checkpoint_names_the_step_the_file_and_what_to_do(
+    tmp_path):
+  workdir = _damaged_copy(tmp_path, 'best/1000/ema/_sharding')
+  with pytest.raises(checkpoint.CheckpointRestoreError) as error:
+    checkpoint.load_planner(workdir, 'config.policy.checkpoint')
+  message = str(error.value)
+  step_dir = workdir / 'best' / '1000'
+  assert message.startswith(f'checkpoint {step_dir} cannot be restored: '
+                            f'the file {step_dir}/ema/_sharding is damaged')
+  assert f'Steps on disk in {workdir}/best: [1000]' in message
+  assert (f"config.policy.checkpoint='{workdir}' has no other step: restore "
+          'the workdir from a copy') in message
+  assert 'retrain it' in message
+  # Orbax's own error stays attached for a developer.
+  assert 'Invalid JSON' in str(error.value.__cause__)
+
+
+def test_a_damaged_best_step_points_at_the_last_checkpoint(tmp_path):
+  workdir = _damaged_copy(tmp_path, 'best/1000/ema/_sharding')
+  shutil.copytree(workdir / 'best' / '1000', workdir / 'checkpoints' / '750')
+  with pytest.raises(checkpoint.CheckpointRestoreError,
+                     match=r"Move .*best/1000 out of .*best and "
+                           r"checkpoint='.*' loads step 750 of "
+                           r'.*checkpoints'):
+    checkpoint.load_planner(workdir)
+
+
+def test_loading_a_checkpoint_logs_and_warns_nothing(caplog):
+  jax.numpy.zeros(1).block_until_ready()  # JAX's fork warning armed
+  with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter('always')
+    with caplog.at_level(logging.INFO, logger='absl'):
+      _, params, _ = checkpoint.load_planner(DEMO)
+  assert jax.tree.leaves(params)
+  notices = [r.getMessage() for r in caplog.records
+             if r.levelno >= logging.WARNING]
+  assert not notices, notices
+  assert not [str(w.message) for w in caught], caught
+  # The filter is scoped to the loader: Orbax's logger is left as it was.
+  assert not logging.getLogger('absl').filters
+
+
+def test_writing_the_video_forks_ffmpeg_without_a_warning(tmp_path):
+  pytest.importorskip('imageio_ffmpeg')
+  from cplanner_jax.visualize import rollout  # pylint: disable=g-import-not-at-top
+  jax.numpy.zeros(1).block_until_ready()  # JAX's fork warning armed
+  images = [np.full((16, 16, 3), k, np.uint8) for k in range(3)]
+  with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter('always')
+    video = rollout.write_video(images, tmp_path / 'clip', fps=10)
+  assert video.exists()
+  assert not [w for w in caught if 'fork' in str(w.message)], caught
+  # Only that call is quiet: a fork elsewhere still warns.
+  with pytest.warns(RuntimeWarning, match='os.fork'):
+    import os  # pylint: disable=g-import-not-at-top
+    pid = os.fork()
+    if pid == 0:
+      os._exit(0)  # pylint: disable=protected-access
+    os.waitpid(pid, 0)
