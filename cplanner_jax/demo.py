@@ -23,7 +23,6 @@ outputs under `--out/eval/<run>/` and the video under `--out/video/`.
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import sys
 
@@ -130,15 +129,8 @@ def run(num_scenarios: int, out: pathlib.Path, workers: int,
         latency_runs: int = 20, video: bool = True) -> dict:
   """Generates (if needed), evaluates, times and renders; returns
   {'summaries', 'latency', 'video'}."""
-  data_dir = out / 'validation'
-  manifest = data_dir / generate.MANIFEST
-  if manifest.exists() and _manifest_matches(manifest, num_scenarios):
-    print(f'reusing {num_scenarios} generated scenarios in {data_dir}')
-  else:
-    print(f'generating {num_scenarios} validation scenarios into {data_dir}')
-    generate.write_split('validation', num_scenarios, seed=0, out=data_dir,
-                         workers=workers, overwrite=True, progress=True)
-  data = str(data_dir / 'validation.tfrecord*')
+  data = generate.ensure_split('validation', num_scenarios, 0,
+                               out / 'validation', workers=workers)
   summaries = evaluate_runs(data, out, batch_size, runs, checkpoints)
   rows = [(name, summary['all']) for name, summary in summaries.items()]
   print('\nembedded suite, validation split, all episodes:')
@@ -158,14 +150,6 @@ def run(num_scenarios: int, out: pathlib.Path, workers: int,
     print(f"\nwrote {rendered['video']} ({rendered['frames']} frames, "
           f"rendered at {rendered['frames_per_s']:.0f} frames/s)")
   return result
-
-
-def _manifest_matches(path: pathlib.Path, num_scenarios: int) -> bool:
-  """Whether the split there is this suite version's, of that size (an
-  older version's scenarios are generated anew)."""
-  manifest = json.loads(path.read_text())
-  return (int(manifest.get('num_scenarios', -1)) == num_scenarios and
-          manifest.get('version') == generate.load_config().version)
 
 
 def main(argv=None) -> int:

@@ -1,11 +1,17 @@
 """The CPU demo: a small ConsistencyPlanner trained on the generated suite.
 
+    python -m cplanner_jax.train --config configs/demo.py --workdir runs/demo
+
+On first use the trainer generates its data (`data.suite`): 600 training
+and 100 validation scenarios of seed 0 in `data_cache/suite/`, what
+
     python -m cplanner_jax.data.generate --split train --num-scenarios 600 \
         --seed 0 --out data_cache/suite/train --workers 2
     python -m cplanner_jax.data.generate --split validation \
         --num-scenarios 100 --seed 0 --out data_cache/suite/validation \
         --workers 2
-    python -m cplanner_jax.train --config configs/demo.py --workdir runs/demo
+
+write; later runs find them there.
 
 The 'small' planner (2 encoder layers of width 64, 2 DiT blocks of width 64)
 with the paper's consistency loss and schedule, sized to train within 15
@@ -33,4 +39,6 @@ def get_config(kind: str = 'consistency'):
   config.optimizer.learning_rate = 1e-3
   config.ema_decay = 0.995
   config.validation.num_scenarios = 32
+  config.data.suite.train_scenarios = 600
+  config.data.suite.validation_scenarios = 100
   return config

@@ -19,10 +19,20 @@ import ml_collections
 from cplanner_jax.configs import evaluate as evaluate_config
 from cplanner_jax.configs import generative as generative_config
 from cplanner_jax.configs import planner as planner_config
+from cplanner_jax.configs import suite as suite_config
 from cplanner_jax.configs import tokenizer as tokenizer_config
 
 # WOMD v1.1 training split (PAPER.md).
 WOMD_TRAIN_SCENARIOS = 487_002
+
+# Where the embedded suite's splits live by default: the training configs
+# read them there, and the trainer generates them there on first use.
+SUITE_DIR = 'data_cache/suite'
+
+
+def suite_split_path(split: str) -> str:
+  """The reader spec of a generated split in its default location."""
+  return f'{SUITE_DIR}/{split}/{split}.tfrecord*'
 
 
 def get_config(kind: str = 'consistency',
@@ -47,7 +57,7 @@ def get_config(kind: str = 'consistency',
 
   config.data = ml_collections.ConfigDict()
   # Any reader spec: generated shards or real WOMD.
-  config.data.train_path = 'data_cache/suite/train/train.tfrecord*'
+  config.data.train_path = suite_split_path('train')
   config.data.record_format = 'auto'  # 'auto' | 'example' | 'scenario'
   # The TFDS array_record dataset is built here on first use (a changed
   # source, padding or tokenizer builds a new one beside it).
@@ -57,6 +67,16 @@ def get_config(kind: str = 'consistency',
   config.data.frames_per_scenario = 1
   # Frames a sample may be drawn at (the closed loop plans at 10 .. 89).
   config.data.frame_range = (10, 89)
+  # A train_path or validation.path left at its default location
+  # (`suite_split_path`) that matches no file is generated there before
+  # training starts: this many scenarios of that split, of suite seed `seed`
+  # (`python -m cplanner_jax.data.generate`, `workers` processes).
+  config.data.suite = ml_collections.ConfigDict()
+  split_sizes = suite_config.get_config().split_sizes
+  config.data.suite.train_scenarios = split_sizes.train
+  config.data.suite.validation_scenarios = split_sizes.validation
+  config.data.suite.seed = 0
+  config.data.suite.workers = 2
   config.data.read_threads = 2  # grain's reader threads per process
   config.data.prefetch = 4  # batches
   # Ego start perturbation with expert correction (off: probability 0).
@@ -94,7 +114,7 @@ def get_config(kind: str = 'consistency',
   # Closed-loop validation inside training: the evaluator's batch rollout
   # on a fixed shard, driven by the EMA parameters.
   config.validation = ml_collections.ConfigDict()
-  config.validation.path = 'data_cache/suite/validation/validation.tfrecord*'
+  config.validation.path = suite_split_path('validation')
   config.validation.num_scenarios = 64  # 0: no closed-loop validation
   config.validation.chunk_size = 4
   # The kept best checkpoint minimises (or maximises) this summary entry:

@@ -30,6 +30,7 @@ import time
 from typing import Iterator
 
 import numpy as np
+import tqdm
 
 from cplanner_jax import config_files
 from cplanner_jax.data import datatypes
@@ -214,19 +215,23 @@ def write_split(split: str, num_scenarios: int, seed: int, out, *,
   _check_out_dir(out, split, overwrite)
   infos = []
   started = time.time()
+  bar = (tqdm.tqdm(total=num_scenarios, unit='scenario',
+                   desc=f'generate {split}') if progress else None)
 
   def scenarios():
-    for k, (scenario, info) in enumerate(generate(split, num_scenarios, seed,
-                                                  config, workers)):
+    for scenario, info in generate(split, num_scenarios, seed, config,
+                                   workers):
       infos.append(info)
-      if progress and (k + 1) % 50 == 0:
-        rate = (k + 1) / (time.time() - started)
-        print(f'{k + 1}/{num_scenarios} scenarios ({rate:.1f}/s)',
-              file=sys.stderr)
+      if bar is not None:
+        bar.update(1)
       yield scenario
 
-  paths = writer.write_sharded(str(out / f'{split}.tfrecord'), scenarios(),
-                               shards)
+  try:
+    paths = writer.write_sharded(str(out / f'{split}.tfrecord'), scenarios(),
+                                 shards)
+  finally:
+    if bar is not None:
+      bar.close()
   manifest = build_manifest(split, seed, config, infos, paths, shards)
   tmp = out / f'.{MANIFEST}.tmp'
   tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True) + '\n')
@@ -266,6 +271,38 @@ def build_manifest(split, seed, config, infos, paths, shards) -> dict:
                             for f, r in sorted(rejections.items())},
       'config': json.loads(config.to_json()),
   }
+
+
+def ensure_split(split: str, num_scenarios: int, seed: int, out, *,
+                 workers: int = 2, config=None) -> str:
+  """The reader spec of `split`'s `num_scenarios` scenarios of seed `seed`
+  in `out`, generated there (with a progress bar) unless `out` already
+  holds them: its manifest is this suite version's, of that split, size and
+  seed, and every shard it lists is on disk. This split's stale shards and
+  manifest in `out` are replaced; nothing else there is touched."""
+  config = config or load_config()
+  out = pathlib.Path(out)
+  if _holds_split(out, split, num_scenarios, seed, config.version):
+    print(f'reusing {num_scenarios} generated scenarios in {out}')
+  else:
+    print(f'generating {num_scenarios} {split} scenarios into {out} (suite '
+          f'{config.version}, seed {seed}, {workers} workers)')
+    write_split(split, num_scenarios, seed, out, workers=workers,
+                config=config, overwrite=True, progress=True)
+  return str(out / f'{split}.tfrecord*')
+
+
+def _holds_split(out: pathlib.Path, split: str, num_scenarios: int,
+                 seed: int, version: str) -> bool:
+  path = out / MANIFEST
+  if not path.is_file():
+    return False
+  manifest = json.loads(path.read_text())
+  return (manifest.get('split') == split and
+          int(manifest.get('num_scenarios', -1)) == num_scenarios and
+          manifest.get('seed') == seed and
+          manifest.get('version') == version and
+          all((out / shard).is_file() for shard in manifest.get('shards', [])))
 
 
 def main(argv=None) -> int:

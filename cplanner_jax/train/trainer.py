@@ -3,9 +3,11 @@
     python -m cplanner_jax.train --config configs/demo.py --workdir runs/demo
 
 `train(config, workdir)`:
-  1. builds the TFDS training dataset from `config.data.train_path` if it is
-     not on disk yet (process 0; the others wait), and opens grain's loader
-     on this process's shard;
+  1. generates the embedded suite's training and validation splits if the
+     config reads them from their default location and they are not there
+     yet (`ensure_data`), builds the TFDS training dataset from
+     `config.data.train_path` if it is not on disk yet (process 0; the
+     others wait), and opens grain's loader on this process's shard;
   2. restores the latest checkpoint of `workdir` if there is one (params,
      optimiser, EMA, RNG and the loader's position), so a killed run
      restarted with the same command goes on exactly where it was;
@@ -39,6 +41,7 @@ from jax.experimental import multihost_utils
 from cplanner_jax import evaluate as evaluate_lib
 from cplanner_jax import sharding
 from cplanner_jax import tokenize
+from cplanner_jax.configs import training as training_config
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import reader
 from cplanner_jax.models import actions as actions_lib
@@ -46,6 +49,7 @@ from cplanner_jax.models import example_observation, make_planner
 from cplanner_jax.planning import policy as policy_lib
 from cplanner_jax.sim.config import sim_config_from
 from cplanner_jax.planning import checkpoint as ckpt
+from cplanner_jax.scenarios import generate
 from cplanner_jax.train import dataset as dataset_lib
 from cplanner_jax.train import loader as loader_lib
 from cplanner_jax.train import losses
@@ -401,16 +405,83 @@ def prepare_dataset(config: ml_collections.ConfigDict
   return builder
 
 
+def ensure_data(config: ml_collections.ConfigDict) -> None:
+  """Makes a fresh clone train: a `data.train_path` or `validation.path`
+  left at the embedded suite's default location
+  (`configs.training.suite_split_path`) that matches no file is generated
+  there first (process 0; the others wait), `data.suite` giving its size
+  and seed.
+
+  Raises:
+    FileNotFoundError: another path that matches no file, naming its config
+      field and the command that generates a split for it.
+  """
+  suite = config.data.suite
+  fields = [('config.data.train_path', 'train', config.data.train_path,
+             suite.train_scenarios)]
+  if config.validation.num_scenarios:
+    fields.append(('config.validation.path', 'validation',
+                   config.validation.path, suite.validation_scenarios))
+  missing = []
+  for field, split, path, num_scenarios in fields:
+    try:
+      reader.expand_spec(path)
+      continue
+    except FileNotFoundError as error:
+      if not _is_default_split(path, split):
+        raise FileNotFoundError(
+            f'{field}={path!r}: {error}. Generate a {split} split of the '
+            'embedded suite with\n  ' + _generate_command(
+                split, path, int(num_scenarios), int(suite.seed)) +
+            f'\nor point {field} at existing records (a file, glob or '
+            'path@N of generated or real WOMD shards).') from None
+    missing.append((field, split, path, int(num_scenarios)))
+  for field, split, path, num_scenarios in missing:
+    if _is_main():
+      print(f'train: {field}={path!r} (the embedded suite\'s default '
+            'location) matches no file: generating that split there '
+            f'(config.data.suite.{split}_scenarios={num_scenarios}, '
+            f'config.data.suite.seed={int(suite.seed)})')
+      generate.ensure_split(split, num_scenarios, int(suite.seed),
+                            pathlib.Path(training_config.SUITE_DIR) / split,
+                            workers=int(suite.workers))
+  if missing and jax.process_count() > 1:
+    multihost_utils.sync_global_devices('cplanner_suite_generated')
+
+
+def _is_default_split(path: str, split: str) -> bool:
+  default = pathlib.Path(training_config.suite_split_path(split))
+  return pathlib.Path(path).absolute() == default.absolute()
+
+
+def _generate_command(split: str, path: str, num_scenarios: int,
+                      seed: int) -> str:
+  """`python -m cplanner_jax.data.generate ...` writing shards that `path`
+  matches when it names them as the generator does (DIR/split.tfrecord*),
+  else into DIR for the user to point the field at."""
+  directory = pathlib.Path(path).parent
+  names_shards = pathlib.Path(path).name == f'{split}.tfrecord*'
+  out = str(directory) if names_shards else 'DIR'
+  command = (f'python -m cplanner_jax.data.generate --split {split} '
+             f'--num-scenarios {num_scenarios} --seed {seed} --out {out}')
+  if not names_shards:
+    command += f"  (then set it to 'DIR/{split}.tfrecord*')"
+  return command
+
+
 def train(config: ml_collections.ConfigDict, workdir) -> dict:
   """Trains (or resumes) `config` in `workdir`; returns the last metrics.
 
   Raises:
     TrainingDivergedError: a NaN or Inf loss (the message names the step).
+    checkpoint.CheckpointRestoreError: the latest checkpoint of `workdir`
+      does not read back.
   """
   trainer = Trainer(config, workdir)
   workdir = trainer.workdir
   if _is_main():
     ckpt.save_config(workdir, config)
+  ensure_data(config)
   builder = prepare_dataset(config)
   per_process = config.batch_size // jax.process_count()
   loader = loader_lib.make_loader(
@@ -428,9 +499,13 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
   latest = checkpoints.latest_step()
   if latest is not None:
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, state)
-    restored = checkpoints.restore(latest, args=ocp.args.Composite(
+    restored = ckpt.restore(checkpoints, latest, ocp.args.Composite(
         state=ocp.args.StandardRestore(abstract),
-        loader=ocp.args.JsonRestore()))
+        loader=ocp.args.JsonRestore()),
+        f'To resume from the step before, move '
+        f'{(workdir / ckpt.CHECKPOINTS / str(latest)).absolute()} out of '
+        f'{workdir / ckpt.CHECKPOINTS}; or train from scratch in a new '
+        '--workdir.')
     state = restored['state']
     loader.set_state(restored['loader'])
     if _is_main():
