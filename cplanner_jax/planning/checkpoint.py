@@ -41,8 +41,8 @@ BEST = 'best'
 
 class CheckpointRestoreError(RuntimeError):
   """A checkpoint step on disk could not be read back (a damaged or
-  partial file); the message names the step directory, the file and what
-  to do."""
+  partial file, or another model's); the message names the step directory,
+  the damaged file where it finds one, and what to do."""
 
 
 class _DropReadOnlyNotice(logging.Filter):
@@ -98,16 +98,18 @@ def restore(mngr: ocp.CheckpointManager, step: int, args, remedy: str):
     return mngr.restore(step, args=args)
   except Exception as error:  # pylint: disable=broad-except
     # Orbax and TensorStore raise ValueError, OSError, KeyError, ... for a
-    # damaged step depending on which file and how; all mean the same here.
+    # damaged or mismatched step depending on which file and how: to a user
+    # all mean this step cannot be used.
     step_dir = pathlib.Path(mngr.directory) / str(step)
     damaged = _damaged_file(step_dir, error)
-    damaged = (f'the file {damaged}' if damaged
-               else f'a file under {step_dir}')
+    cause = (f'the file {damaged} is damaged or incomplete' if damaged else
+             'a file under it is damaged, or it holds another model than '
+             'the config describes')
     raise CheckpointRestoreError(
-        f'checkpoint {step_dir} cannot be restored: {damaged} is damaged or '
-        f'incomplete ({type(error).__name__}: {_first_line(error)}). Steps '
-        f'on disk in {step_dir.parent}: {sorted(mngr.all_steps())}. '
-        f'{remedy}') from error
+        f'checkpoint {step_dir} cannot be restored: {cause} '
+        f'({type(error).__name__}: {_first_line(error)}). Steps on disk in '
+        f'{step_dir.parent}: {sorted(mngr.all_steps())}. {remedy}'
+    ) from error
 
 
 def _damaged_file(step_dir: pathlib.Path, error: Exception
