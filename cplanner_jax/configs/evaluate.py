@@ -46,14 +46,16 @@ def get_config() -> ml_collections.ConfigDict:
   # `cplanner_jax.sim.config.SimConfig` fields. The defaults are the planning
   # protocol, defined once in `cplanner_jax.sim.config.PROTOCOL`.
   config.sim = ml_collections.ConfigDict()
-  # 'harness' (the planning harness: every non-SDC IDM-driven, no object
-  # enters after frame 10, agents at their route's end removed above 1 m/s)
+  # 'harness' (the planning harness: every non-SDC IDM-driven, no object the
+  # agents drive enters after frame 10 while log-replayed ones appear as
+  # logged, agents at their route's end removed above 1 m/s)
   # | 'waymax' (upstream Waymax's planning environment).
   config.sim.environment = PROTOCOL.environment
   config.sim.agents = PROTOCOL.agents  # 'idm' | 'log' | 'constant_velocity'
   config.sim.dynamics = PROTOCOL.dynamics  # waypoint actions (dx, dy, dyaw)
   # Overrides of the environment's own setting (None keeps it).
   config.sim.invalidate_on_end = ml_collections.config_dict.placeholder(bool)
+  # True: every object may enter after frame 10; False: none.
   config.sim.allow_new_objects = ml_collections.config_dict.placeholder(bool)
   # Only the 'waymax' environment excludes frame-0 overlaps from IDM.
   config.sim.fix_frame0_overlap_quirk = PROTOCOL.fix_frame0_overlap_quirk

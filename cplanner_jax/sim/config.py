@@ -68,6 +68,10 @@ class IDMConfig:
 
 # Names accepted for `SimConfig.environment`.
 ENVIRONMENT_NAMES = ('harness', 'waymax')
+# Which objects invalid at the current frame may appear when their log does
+# (`SimConfig.new_objects_enter`): every object; only those that replay the
+# log (neither the SDC nor a sim agent drives them); none.
+NEW_OBJECT_RULES = ('all', 'log_replayed', 'none')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,8 +85,10 @@ class SimConfig:
     environment: which closed loop the agents live in (`WAYMAX.md`):
       * 'harness': the planning harness's environment (LatentDriver's fork of
         Waymax, where the paper's numbers come from): every non-SDC object is
-        driven by `agents` with no frame-0 exclusion, no object enters after
-        frame 10, and `invalidate_on_end` is on.
+        driven by `agents` with no frame-0 exclusion, no object the agents
+        drive enters after frame 10 (objects that replay the log appear as
+        the log has them, as in the harness's non-reactive evaluation), and
+        `invalidate_on_end` is on.
       * 'waymax': upstream Waymax's planning environment: IDM skips objects
         whose frame-0 boxes overlap (with the invalid-box quirk), objects
         enter from the log, and `invalidate_on_end` is off.
@@ -99,8 +105,9 @@ class SimConfig:
       other and replay the log. True masks the frame-0 test by validity.
       Only the 'waymax' environment has that exclusion.
     allow_new_objects: override of the environment's setting (None: keep
-      it). Objects invalid at the current frame may appear when their log
-      becomes valid (Waymax's `allow_new_objects_after_warmup`).
+      it). True: every object invalid at the current frame may appear when
+      its log becomes valid (Waymax's `allow_new_objects_after_warmup`);
+      False: none may.
     num_steps: closed-loop steps of a rollout (80: frames 10 -> 90).
     backend: 'jax' (this package) or 'waymax' (the optional adapter).
   """
@@ -141,11 +148,14 @@ class SimConfig:
     return self.environment == 'harness'
 
   @property
-  def new_objects_enter(self) -> bool:
-    """`allow_new_objects` in effect: the override, else the environment's."""
+  def new_objects_enter(self) -> str:
+    """Which objects may enter after the current frame, one of
+    `NEW_OBJECT_RULES`: the override, else the environment's ('all' in
+    upstream's; 'log_replayed' in the harness, which keeps out the objects
+    it simulates but replays the others' logs whole)."""
     if self.allow_new_objects is not None:
-      return self.allow_new_objects
-    return self.environment == 'waymax'
+      return 'all' if self.allow_new_objects else 'none'
+    return 'all' if self.environment == 'waymax' else 'log_replayed'
 
   @property
   def frame0_exclusion(self) -> bool:
@@ -156,7 +166,7 @@ class SimConfig:
     """One line naming the setting, for tables and summaries."""
     return (f'{self.environment} env, {self.agents} agents, '
             f'invalidate_on_end={self.removes_agents_at_route_end}, '
-            f'new objects={self.new_objects_enter}, {self.dynamics}, '
+            f'new objects: {self.new_objects_enter}, {self.dynamics}, '
             f'{self.num_steps} steps')
 
 

@@ -102,6 +102,17 @@ def _sim_agent_controlled(state: SimulatorState, config: SimConfig):
                                    state.object_metadata, config) & ~is_sdc
 
 
+def _may_enter(controlled, config: SimConfig):
+  """`apply_update`'s `allow_new_objects` under `config.new_objects_enter`:
+  a static bool, or `[..., N]` bool where only the objects nobody drives
+  (`~controlled`, the SDC and the sim agents' objects being controlled) may
+  appear."""
+  rule = config.new_objects_enter
+  if rule == 'log_replayed':
+    return ~controlled
+  return rule == 'all'
+
+
 def step(state: SimulatorState, ego_action: Action,
          config: SimConfig = SimConfig(), prepared: Any = None
          ) -> SimulatorState:
@@ -140,7 +151,7 @@ def _step(state: SimulatorState, ego_action: Action, config: SimConfig,
   controlled = is_sdc | _sim_agent_controlled(state, config)
   sim = base.apply_update(state.sim_trajectory, state.log_trajectory,
                           timestep, update, controlled,
-                          config.new_objects_enter,
+                          _may_enter(controlled, config),
                           first_sim_frame=datatypes.CURRENT_TIME_INDEX)
   return state.replace(sim_trajectory=sim, timestep=state.timestep + 1)
 

@@ -196,6 +196,14 @@ def test_update_rule_semantics():
                                                 True])
   np.testing.assert_allclose(started.x, [7.0, 103.0, -1.0, 303.0, 403.0,
                                          503.0])
+  # Per object: only object 4 (uncontrolled) may appear; 3 (controlled,
+  # never valid) stays out as under the strict rule.
+  per_object = base.get_frame(
+      base.apply_update(sim, log, t, update, controlled,
+                        jnp.asarray([False, False, False, False, True,
+                                     True])), t + 1)
+  np.testing.assert_array_equal(per_object.valid, [True, True, False, False,
+                                                   True, False])
 
 
 def test_get_and_set_frame_batched_timesteps():

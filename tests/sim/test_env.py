@@ -64,27 +64,38 @@ def test_reset_semantics():
 def test_environment_defaults_and_overrides():
   harness, upstream = SimConfig(), SimConfig(environment='waymax')
   assert (harness.removes_agents_at_route_end, harness.new_objects_enter,
-          harness.frame0_exclusion) == (True, False, False)
+          harness.frame0_exclusion) == (True, 'log_replayed', False)
   assert (upstream.removes_agents_at_route_end, upstream.new_objects_enter,
-          upstream.frame0_exclusion) == (False, True, True)
+          upstream.frame0_exclusion) == (False, 'all', True)
   override = SimConfig(invalidate_on_end=False, allow_new_objects=True)
   assert not override.removes_agents_at_route_end
-  assert override.new_objects_enter
+  assert override.new_objects_enter == 'all'
+  assert SimConfig(environment='waymax',
+                   allow_new_objects=False).new_objects_enter == 'none'
   with pytest.raises(ValueError, match='environment'):
     SimConfig(environment='latentdriver')
 
 
 @pytest.mark.parametrize('agents_name', ['idm', 'log', 'constant_velocity'])
-def test_harness_lets_no_object_enter_after_frame_10(agents_name):
-  # Objects 5 and 6 are invalid at frame 10 and logged from frame 20: the
-  # harness keeps them out whatever drives the others; upstream Waymax's
-  # environment lets them enter from the log.
+def test_harness_lets_no_simulated_object_enter_after_frame_10(agents_name):
+  # Objects 5 and 6 are invalid at frame 10 and logged from frames 20-59:
+  # the harness keeps them out when its agents drive them (IDM, constant
+  # velocity), but replays them as logged under log agents (its
+  # non-reactive evaluation); upstream Waymax's environment lets them enter
+  # from the log whatever the agents.
   sc = _scenario()
-  for environment, enter in (('harness', False), ('waymax', True)):
+  for environment in ('harness', 'waymax'):
     config = SimConfig(environment=environment, agents=agents_name)
+    enter = environment == 'waymax' or agents_name == 'log'
     out = _expert_rollout(config)(env.reset(sc, config), jax.random.key(0))
     entered = np.asarray(out.final_state.sim_trajectory.valid)[5:7, 11:]
     assert entered.any() == enter, (environment, agents_name)
+    if agents_name == 'log':
+      sim, log = out.final_state.sim_trajectory, sc.log_trajectory
+      np.testing.assert_array_equal(np.asarray(sim.valid)[5:7],
+                                    np.asarray(log.valid)[5:7])
+      np.testing.assert_array_equal(np.asarray(sim.x)[5:7],
+                                    np.asarray(log.x)[5:7])
 
 
 @functools.lru_cache(maxsize=None)
@@ -118,14 +129,14 @@ def test_step_uncontrolled_take_log_and_ego_takes_action(agents_name):
                            np.asarray(log.x[:, 11])[moved])
 
 
-@pytest.mark.parametrize('allow_new_objects', [True, False])
+@pytest.mark.parametrize('allow_new_objects', [True, False, None])
 def test_rollout_valid_flags_follow_the_log_for_log_agents(allow_new_objects):
   config = SimConfig(agents='log', allow_new_objects=allow_new_objects)
   sc = _scenario()
   out = _expert_rollout(config)(env.reset(sc, config), jax.random.key(0))
   sim_valid = np.asarray(out.final_state.sim_trajectory.valid)
   log_valid = np.asarray(sc.log_trajectory.valid)
-  if allow_new_objects:
+  if allow_new_objects in (True, None):  # None: the harness's own rule
     np.testing.assert_array_equal(sim_valid, log_valid)
   else:
     # Objects 5, 6 were invalid at frame 10 and may not appear.

@@ -186,3 +186,62 @@ def test_scenario_proto_records(womd_scenario_path):
   assert np.all(np.abs(obs.tokens[..., :2][obs.mask]) <= 1)
   assert obs.mask[:, slots(DEFAULT)['ego']].all()
   assert obs.mask.sum() > 3 * 10
+
+
+# In the log at frames 1-9, absent at the current frame (10), back from
+# frame 41 to 75: the harness keeps it out when IDM drives it, but replays
+# it as logged under log agents (its non-reactive evaluation).
+_BACK_AT_41 = 83
+
+
+def _harness_expert_states(scenario, agents_name):
+  """States `[81]` at frames 10..90 of an expert rollout in the harness
+  environment with `agents_name` agents."""
+  from cplanner_jax.sim import agents, dynamics, env
+  from cplanner_jax.sim.config import SimConfig
+  config = SimConfig(environment='harness', agents=agents_name)
+  policy = agents.make_expert_policy(dynamics.DeltaLocal())
+  final = jax.jit(lambda s: env.rollout(
+      s, policy=policy, params=None, rng=jax.random.key(0),
+      config=config).final_state)(env.reset(scenario, config))
+  return jax.vmap(lambda t: final.replace(timestep=t))(jnp.asarray(FRAMES))
+
+
+def test_log_agents_replay_objects_entering_after_frame_10(replay):
+  scenario, log_states = replay
+  log_valid = np.asarray(scenario.log_trajectory.valid)
+  k = _BACK_AT_41
+  assert not log_valid[k, 10] and not log_valid[k, 40] and log_valid[k, 41]
+  assert (~log_valid[:, 10] & log_valid[:, 11:].any(-1)).sum() > 10
+
+  states = _harness_expert_states(scenario, 'log')
+  sim_valid = np.asarray(states.sim_trajectory.valid[0])
+  np.testing.assert_array_equal(sim_valid, log_valid)  # every object
+  config = LATENTDRIVER
+  static = build_static(scenario, config)
+  observe = jax.jit(tokenize, static_argnames='config')
+  obs = jax.tree.map(np.asarray, observe(states, static, config=config))
+  replayed, _ = _observe(replay, config)
+  # The LatentDriver layout's tokens of the closed loop are the log
+  # replay's, every row at every step. The expert's DeltaLocal steps carry
+  # float error only, but the ego's speed is its step over dt, not the
+  # logged velocity: that one entry is left out.
+  np.testing.assert_array_equal(obs.mask, replayed.mask)
+  np.testing.assert_array_equal(obs.types, replayed.types)
+  ego_speed = np.zeros(obs.tokens.shape[1:], bool)
+  ego_speed[slots(config)['objects'].start + int(scenario.sdc_index), -1] = True
+  np.testing.assert_allclose(obs.tokens[:, ~ego_speed],
+                             replayed.tokens[:, ~ego_speed], atol=1e-3)
+  # The object is in them (its own slot in this layout) once it is back.
+  slot = slots(config)['objects'].start + k
+  visible = obs.mask[:, slot]
+  back = FRAMES >= 41
+  assert not visible[~back].any() and visible[back].any()
+
+  idm = _harness_expert_states(scenario, 'idm')
+  idm_valid = np.asarray(idm.sim_trajectory.valid[0])
+  assert not idm_valid[k, 11:].any()
+  # No IDM-driven object enters: none invalid at frame 10 is valid later.
+  assert not (~idm_valid[:, 10:11] & idm_valid[:, 11:]).any()
+  idm_obs = jax.tree.map(np.asarray, observe(idm, static, config=config))
+  assert not idm_obs.mask[:, slot].any()

@@ -176,12 +176,13 @@ def mask_invalid(frame: datatypes.Trajectory) -> datatypes.Trajectory:
 def apply_update(sim_trajectory: datatypes.Trajectory,
                  log_trajectory: datatypes.Trajectory, timestep,
                  update: datatypes.Trajectory, is_controlled,
-                 allow_new_objects: bool = True,
+                 allow_new_objects=True,
                  first_sim_frame: int = 0) -> datatypes.Trajectory:
   """The shared update rule: writes frame `timestep + 1`.
 
   * Objects not controlled take the log at t+1. Their valid flag is the
-    log's at t+1, and also the current one unless `allow_new_objects`.
+    log's at t+1, and also the current one unless `allow_new_objects`
+    (for that object).
   * Controlled objects that exist (valid now) take `update`, whose valid flag
     is the current one masked by their action's.
   * A controlled object that does not exist takes the log like an
@@ -198,7 +199,8 @@ def apply_update(sim_trajectory: datatypes.Trajectory,
     timestep: scalar or `[...]` int, the current frame t.
     update: `[..., N]` next states of the controlled objects.
     is_controlled: `[..., N]` bool.
-    allow_new_objects: see above.
+    allow_new_objects: a static bool for every object, or `[..., N]` bool
+      per object: which objects invalid now may appear (see above).
     first_sim_frame: the frame the simulation started from (frames before
       it are copies of the log); `env` passes `CURRENT_TIME_INDEX`.
 
@@ -209,13 +211,14 @@ def apply_update(sim_trajectory: datatypes.Trajectory,
   current = get_frame(sim_trajectory, timestep)
   log_next = get_frame(log_trajectory, jnp.asarray(timestep) + 1)
   exists = is_controlled & current.valid
-  if allow_new_objects:
+  if isinstance(allow_new_objects, bool) and not allow_new_objects:
+    log_valid = log_next.valid & current.valid
+  else:
     simulated = jnp.arange(sim_trajectory.num_timesteps) >= first_sim_frame
     removed = jnp.any(sim_trajectory.valid & simulated, axis=-1)
-    may_appear = ~is_controlled | ~removed
+    may_appear = jnp.asarray(allow_new_objects, bool) & (
+        ~is_controlled | ~removed)
     log_valid = log_next.valid & (current.valid | may_appear)
-  else:
-    log_valid = log_next.valid & current.valid
 
   def pick(name):
     ours = getattr(update, name) if name in STATE_FIELDS else getattr(
