@@ -326,8 +326,9 @@ def evaluate(config: ml_collections.ConfigDict,
     NoScenariosError: nothing was read; earlier outputs are left as they are.
   """
   sim_config = sim_config_from(config.sim.to_dict())
-  if sim_config.backend == 'waymax':
-    waymax_adapter.import_waymax()  # fail before reading any data
+  if sim_config.backend == 'waymax':  # fail before reading any data
+    waymax_adapter.check_supported(sim_config)
+    waymax_adapter.import_waymax()
   dynamics = dynamics_lib.get_dynamics(sim_config.dynamics)
   learned = None
   if policy is None:

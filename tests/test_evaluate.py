@@ -133,9 +133,19 @@ def test_waymax_backend_without_waymax_fails_before_reading(tmp_path):
   if waymax_adapter.available():
     pytest.skip('Waymax is installed')
   config = _config(tmp_path, tmp_path / 'missing.tfrecord',
-                   **{'sim.backend': 'waymax'})
+                   **{'sim.backend': 'waymax', 'sim.environment': 'waymax'})
   with pytest.raises(waymax_adapter.WaymaxUnavailableError,
                      match="backend='waymax'"):
+    evaluate.evaluate(config)
+
+
+def test_waymax_backend_refuses_the_harness_before_reading(tmp_path):
+  # The protocol's harness environment with IDM agents is not what Waymax
+  # computes: refused with or without Waymax, before any data is read.
+  config = _config(tmp_path, tmp_path / 'missing.tfrecord',
+                   **{'sim.backend': 'waymax'})
+  with pytest.raises(waymax_adapter.UnsupportedOnWaymaxError,
+                     match="config.sim.environment='harness'"):
     evaluate.evaluate(config)
 
 

@@ -5,7 +5,13 @@ Written from Waymax's public README and API documentation only (the
 `waymax.datatypes`, `waymax.dynamics`, `waymax.agents`, `waymax.config` and
 `waymax.env` pages), never from its code. Waymax is not installable from
 PyPI (the name is squatted); install it from source where its licence
-allows. Without it, every entry point raises `WaymaxUnavailableError`.
+allows (`docs/waymax_backend.md`). Without it, every entry point raises
+`WaymaxUnavailableError`.
+
+Waymax runs only upstream's planning environment, so the adapter runs only
+the settings in which that environment computes what `config` says, and
+refuses the others (`check_supported`, `UnsupportedOnWaymaxError`) rather
+than return another environment's numbers.
 
 Our pytrees mirror Waymax's datatypes field for field (`WAYMAX.md`), so the
 conversion is a renaming; the policy interface stays ours: the policy sees
@@ -24,6 +30,7 @@ import jax.numpy as jnp
 
 from cplanner_jax.data import datatypes
 from cplanner_jax.sim import dynamics as dynamics_lib
+from cplanner_jax.sim.dynamics import base as dynamics_base
 from cplanner_jax.sim import env as sim_env
 from cplanner_jax.sim.config import IDMConfig, SimConfig
 from cplanner_jax.sim.state import SimulatorState
@@ -42,6 +49,79 @@ _DYNAMICS_CLASSES = {'delta_local': 'DeltaLocal', 'delta_global':
 
 class WaymaxUnavailableError(ImportError):
   """Raised when `sim.backend='waymax'` is asked for without real Waymax."""
+
+
+class UnsupportedOnWaymaxError(ValueError):
+  """Raised for a setting that real Waymax cannot run as `SimConfig` means
+  it; the message names the setting and the alternative."""
+
+
+_USE_JAX = "config.sim.backend='jax' runs it"
+
+
+def check_supported(config: SimConfig) -> None:
+  """Raises `UnsupportedOnWaymaxError` unless Waymax's planning environment
+  computes exactly the rollout `config` describes. Needs no Waymax (the
+  check comes before the import, so a bad setting fails the same way with
+  or without it).
+
+  What Waymax's `PlanningAgentEnvironment` does, per its public docs and as
+  measured against this package's simulator on a real record: it applies
+  its frame-0 overlap test (quirk included) to the sim agents' objects
+  whatever mask it is given, and it keeps an object that `invalidate_on_end`
+  removes valid at the (-1, -1) fill pose, where later steps project it back
+  onto its log. Hence:
+
+  * the 'harness' environment runs only with `agents='log'` (no sim agents:
+    nothing to exclude or remove, and log-replayed objects enter as logged
+    in both);
+  * `agents='constant_velocity'` is refused: Waymax's constant-speed actor
+    gives actions that its planning environment cannot merge with the
+    SDC's (measured: a broadcasting error under DeltaLocal), and the
+    frame-0 test would select other objects than ours;
+  * `fix_frame0_overlap_quirk=True` and `invalidate_on_end=True` are refused
+    with sim agents that they would affect;
+  * IDM runs only with Waymax's default parameters (the keyword names of
+    the others are not in its public docs).
+  """
+  if config.environment == 'harness' and config.agents != 'log':
+    raise UnsupportedOnWaymaxError(
+        f"config.sim.environment='harness' with config.sim.agents="
+        f"{config.agents!r} cannot run on config.sim.backend='waymax': "
+        "upstream Waymax's planning environment excludes objects whose "
+        'frame-0 boxes overlap from its sim agents (the harness drives '
+        'every non-SDC object) and keeps an agent that invalidate_on_end '
+        f'removes valid, so it would compute another environment. '
+        f"{_USE_JAX}; config.sim.environment='waymax' runs upstream's "
+        "environment on Waymax; config.sim.agents='log' runs the harness's "
+        'non-reactive setting on Waymax')
+  if config.agents == 'log':
+    return  # no sim agents: the frame-0 test and removal never apply
+  if config.agents == 'constant_velocity':
+    raise UnsupportedOnWaymaxError(
+        "config.sim.agents='constant_velocity' cannot run on "
+        "config.sim.backend='waymax': Waymax's planning environment cannot "
+        "merge its constant-speed actor's actions with the SDC's, and its "
+        'frame-0 overlap test would exclude objects this package drives. '
+        f"{_USE_JAX}; config.sim.agents='idm' or 'log' run on Waymax")
+  if config.fix_frame0_overlap_quirk:
+    raise UnsupportedOnWaymaxError(
+        "config.sim.fix_frame0_overlap_quirk=True cannot run on "
+        "config.sim.backend='waymax': Waymax's planning environment always "
+        f'applies its own frame-0 overlap test, quirk included. {_USE_JAX}; '
+        'fix_frame0_overlap_quirk=False keeps the quirk on Waymax')
+  if config.agents == 'idm' and config.removes_agents_at_route_end:
+    raise UnsupportedOnWaymaxError(
+        "config.sim.invalidate_on_end=True cannot run on config.sim.backend="
+        "'waymax': Waymax keeps an agent it removes at its route's end valid "
+        'at the (-1, -1) fill pose, and later steps bring it back. '
+        f'{_USE_JAX}; invalidate_on_end=False (upstream\'s own setting) '
+        'runs on Waymax')
+  if config.agents == 'idm' and config.idm != IDMConfig():
+    raise UnsupportedOnWaymaxError(
+        "config.sim.backend='waymax' runs Waymax's IDM with its defaults; "
+        f'config.sim.idm={config.idm} differs from them (its keyword names '
+        f'for the others are not in its public docs). {_USE_JAX}')
 
 
 def import_waymax():
@@ -89,10 +169,16 @@ def to_waymax_state(state: SimulatorState):
 
 def from_waymax_state(waymax_state, like: SimulatorState) -> SimulatorState:
   """A `waymax.datatypes.SimulatorState` as ours; `like` supplies the fields
-  Waymax does not carry (scenario id, sim-agent mask)."""
+  Waymax does not carry (scenario id, sim-agent mask).
+
+  Invalid entries are filled with -1 (our data convention): Waymax leaves
+  whatever its update wrote there (e.g. the log's pose of an object kept
+  out after frame 10), which means nothing but would differ field by field.
+  """
+  trajectory = _copy(datatypes.Trajectory, waymax_state.sim_trajectory,
+                     _TRAJECTORY_FIELDS)
   return like.replace(
-      sim_trajectory=_copy(datatypes.Trajectory, waymax_state.sim_trajectory,
-                           _TRAJECTORY_FIELDS),
+      sim_trajectory=dynamics_base.mask_invalid(trajectory),
       timestep=jnp.asarray(waymax_state.timestep, jnp.int32))
 
 
@@ -102,15 +188,22 @@ def make_environment(config: SimConfig, sim_agent_controlled=None,
   """Waymax's planning environment configured like `config`.
 
   The SDC is driven by the dynamics of `config.dynamics`; `config.agents`
-  maps to Waymax's IDM route policy (`idm`), constant-speed actor
-  (`constant_velocity`) or no sim agents (`log`: the rest replays the log).
+  maps to Waymax's IDM route policy (`idm`) or no sim agents (`log`: the
+  rest replays the log).
 
   Args:
-    config: static.
+    config: static; `check_supported` must accept it.
     sim_agent_controlled: `[N]` bool, the objects the sim agents drive: our
-      `env.reset`'s selection (frame-0 overlap rule, quirk or fix), so both
-      backends drive the same objects. None: every non-SDC object.
+      `env.reset`'s selection, so both backends drive the same objects
+      (Waymax still applies its own frame-0 test on top; `check_supported`
+      admits only settings where that selects the same). None: every
+      non-SDC object.
+
+  Raises:
+    UnsupportedOnWaymaxError: before Waymax is imported.
+    WaymaxUnavailableError: Waymax is not importable.
   """
+  check_supported(config)
   waymax = import_waymax()
   dynamics_model = getattr(waymax.dynamics,
                            _DYNAMICS_CLASSES[config.dynamics])()
@@ -120,7 +213,9 @@ def make_environment(config: SimConfig, sim_agent_controlled=None,
       waymax.config.EnvironmentConfig(),
       max_num_objects=max_num_objects,
       init_steps=datatypes.CURRENT_TIME_INDEX + 1,
-      allow_new_objects_after_warmup=config.new_objects_enter,
+      # 'log_replayed' (the harness's rule) reaches here only with log
+      # agents, where the one object it keeps out, the SDC, exists already.
+      allow_new_objects_after_warmup=config.new_objects_enter != 'none',
       controlled_object=waymax.config.ObjectType.SDC)
   if sim_agent_controlled is None:
     controlled = lambda state: ~state.object_metadata.is_sdc
@@ -129,18 +224,9 @@ def make_environment(config: SimConfig, sim_agent_controlled=None,
                              ~state.object_metadata.is_sdc)
   actors = ()
   if config.agents == 'idm':
-    if config.idm != IDMConfig():
-      # Waymax's defaults are ours (WAYMAX.md); its keyword names for the
-      # other parameters are not in the public docs we may read.
-      raise NotImplementedError(
-          "sim.backend='waymax' runs Waymax's IDM with its defaults; "
-          f'config.sim.idm={config.idm} differs from them')
     actors = (waymax.agents.IDMRoutePolicy(
         is_controlled_func=controlled,
         invalidate_on_end=config.removes_agents_at_route_end),)
-  elif config.agents == 'constant_velocity':
-    actors = (waymax.agents.create_constant_speed_actor(
-        dynamics_model=dynamics_model, is_controlled_func=controlled),)
   return waymax.env.PlanningAgentEnvironment(
       dynamics_model=dynamics_model, config=env_config,
       sim_agent_actors=actors,
@@ -155,8 +241,13 @@ def rollout(scenario: datatypes.Scenario, *, policy: Callable[..., Any],
   Args:
     scenario: one unbatched scenario (vmap for batches).
     policy, params, rng, config, metrics_fn, observation_fn: as in
-      `env.rollout`.
+      `env.rollout`; `check_supported` must accept `config`.
+
+  Raises:
+    UnsupportedOnWaymaxError: before Waymax is imported.
+    WaymaxUnavailableError: Waymax is not importable.
   """
+  check_supported(config)
   waymax = import_waymax()
   ours = sim_env.reset(scenario, config)
   environment = make_environment(config, ours.sim_agent_controlled,
