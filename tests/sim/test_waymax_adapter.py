@@ -135,7 +135,8 @@ def _assert_rollouts_agree(scenario, config):
   assert driven.any()
   for name in ('x', 'y', 'z', 'vel_x', 'vel_y', 'yaw', 'timestamp_micros',
                'length', 'width', 'height'):
-    theirs_f, ours_f = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+    theirs_f = np.asarray(getattr(a, name))
+    ours_f = np.asarray(getattr(b, name))
     if name == 'z':
       theirs_f, ours_f = theirs_f[driven], ours_f[driven]
     np.testing.assert_allclose(theirs_f, ours_f, atol=1e-3, err_msg=name)
