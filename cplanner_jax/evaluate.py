@@ -326,8 +326,9 @@ def evaluate(config: ml_collections.ConfigDict,
     NoScenariosError: nothing was read; earlier outputs are left as they are.
   """
   sim_config = sim_config_from(config.sim.to_dict())
-  if sim_config.backend == 'waymax':
-    waymax_adapter.import_waymax()  # fail before reading any data
+  if sim_config.backend == 'waymax':  # fail before reading any data
+    waymax_adapter.check_supported(sim_config)
+    waymax_adapter.import_waymax()
   dynamics = dynamics_lib.get_dynamics(sim_config.dynamics)
   learned = None
   if policy is None:
@@ -452,7 +453,7 @@ def evaluate(config: ml_collections.ConfigDict,
       'dynamics': sim_config.dynamics, 'backend': sim_config.backend,
       'environment': sim_config.environment,
       'invalidate_on_end': sim_config.removes_agents_at_route_end,
-      'allow_new_objects': sim_config.new_objects_enter,
+      'new_objects_enter': sim_config.new_objects_enter,
       'num_scenarios': len(rows), 'num_failed': len(failed),
       'failed': failed,
       'seconds': elapsed, 'first_batch_seconds': first_batch_seconds,
