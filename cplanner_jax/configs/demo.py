@@ -10,8 +10,11 @@
 The 'small' planner (2 encoder layers of width 64, 2 DiT blocks of width 64)
 with the paper's consistency loss and schedule, sized to train within 15
 minutes on 2 CPU cores. Its own budget: `num_train_steps` steps of
-`batch_size` scenarios x `data.frames_per_scenario` frames, OneCycleLR at a
-peak of 1e-3 (a short run needs a larger peak than the paper's 2e-4).
+`batch_size` scenarios x `data.frames_per_scenario` frames, AdamW on the
+warm-up + cosine schedule at a peak of 5e-4: the top of the paper's range
+(2e-4 over its ~38k steps), since the demo takes a few thousand steps; the
+demo's former 1e-3 (5x the paper's) was one of the seed-dependent parts of
+the old recipe (issue 22).
 `demo.get_config('mlp')` (or 'plant', 'diffusion') trains a baseline with
 the same data, steps and schedule: `--config=configs/demo.py:mlp`.
 """
@@ -30,7 +33,6 @@ def get_config(kind: str = 'consistency'):
   config.eval_every = 500
   config.checkpoint_every = 250
   config.log_every = 50
-  config.optimizer.learning_rate = 1e-3
-  config.ema_decay = 0.995
+  config.optimizer.learning_rate = 5e-4
   config.validation.num_scenarios = 32
   return config

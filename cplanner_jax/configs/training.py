@@ -11,7 +11,11 @@ training config has `num_train_steps`, `batch_size`, `eval_every`,
 Numbers the paper fixes (PAPER.md): Adam, initial lr 2e-4 with OneCycleLR,
 20 epochs over WOMD's 487,002 training scenarios, the L1 ('recon') loss, the
 Karras schedule. Open there, chosen here: the batch size, the clipping norm,
-the EMA decay, frames per scenario.
+the EMA decay, frames per scenario. Changed here for a run whose result does
+not hang on its seed: AdamW with masked weight decay, a warm-up + cosine
+schedule to 1 % of the peak, and the EMA warm-up (the paper's Adam +
+OneCycleLR stays available: `--config.optimizer.schedule=onecycle
+--config.optimizer.weight_decay=0`).
 """
 
 import ml_collections
@@ -68,11 +72,26 @@ def get_config(kind: str = 'consistency',
   config.data.perturbation.max_speed_scale = 0.3
   config.data.perturbation.max_correction_steps = 5
 
-  # Adam with PyTorch's OneCycleLR: `learning_rate` is the peak (the lr the
-  # paper gives Adam); it warms up from peak / div_factor over pct_start of
-  # the run, then anneals (cosine) to peak / (div_factor * final_div_factor).
+  # Clipping, then AdamW (trainer.make_optimizer), on a linear warm-up
+  # then a cosine to `final_fraction` of the peak (schedule
+  # 'warmup_cosine'). The peak is the paper's Adam lr, 2e-4 (the demo's
+  # short run takes the top of that range). The cosine ends at 1 % of the
+  # peak rather than OneCycle's 1e-8 x peak, so the weights still move over
+  # the EMA's last ~1 / (1 - ema_decay) steps instead of the average
+  # freezing on an annealed copy. weight_decay 0.01 (PyTorch's AdamW
+  # default, BERT's recipe) is decoupled and masked to the weight matrices
+  # (trainer.weight_decay_mask: no biases, LayerNorm scales or embeddings):
+  # over a few thousand steps at lr <= 5e-4 it shrinks a weight by at most
+  # a few %, a mild prior toward small weights, not a constraint.
   config.optimizer = ml_collections.ConfigDict()
-  config.optimizer.learning_rate = 2e-4
+  config.optimizer.schedule = 'warmup_cosine'  # | 'onecycle' (the old one)
+  config.optimizer.learning_rate = 2e-4  # the peak
+  config.optimizer.warmup_fraction = 0.05  # of num_train_steps
+  config.optimizer.final_fraction = 0.01  # last step's lr / peak
+  config.optimizer.weight_decay = 0.01  # 0: plain Adam
+  # schedule='onecycle' only (PyTorch's OneCycleLR, cosine): it warms up
+  # from peak / div_factor over pct_start of the run, then anneals to
+  # peak / (div_factor * final_div_factor).
   config.optimizer.pct_start = 0.3
   config.optimizer.div_factor = 25.0
   config.optimizer.final_div_factor = 1e4
@@ -80,8 +99,13 @@ def get_config(kind: str = 'consistency',
   config.optimizer.b2 = 0.999
   config.optimizer.eps = 1e-8  # Adam's; optax's default
   config.optimizer.grad_clip_norm = 1.0
-  # EMA of the parameters: validation and the exported planner use it.
+  # EMA of the parameters: validation, the best checkpoint and the exported
+  # planner use it. 0.999 averages about the last 1,000 steps; ema_warmup
+  # caps the decay at (1 + step) / (10 + step) so that in a run of a few
+  # thousand steps the average forgets the initial weights (without it,
+  # 37 % of the EMA is still the initialisation after 1,000 steps).
   config.ema_decay = 0.999
+  config.ema_warmup = True
   # loss='distill': a diffusion_planner workdir or checkpoint (the teacher).
   config.teacher_checkpoint = ''
   # loss='distill': the student starts from the teacher's weights, as in

@@ -25,6 +25,7 @@ from cplanner_jax.generative.config import from_config
 from cplanner_jax.generative.config import GenerativeConfig
 from cplanner_jax.generative.config import ICTConfig
 from cplanner_jax.generative.config import KarrasSchedule
+from cplanner_jax.generative.config import ReconConfig
 from cplanner_jax.generative.config import LOSS_NAMES
 from cplanner_jax.generative.config import to_dict
 from cplanner_jax.generative.consistency import consistency_function
@@ -34,6 +35,7 @@ from cplanner_jax.generative.consistency import distill_loss
 from cplanner_jax.generative.consistency import ict_loss
 from cplanner_jax.generative.consistency import pseudo_huber
 from cplanner_jax.generative.consistency import recon_loss
+from cplanner_jax.generative.consistency import recon_times
 from cplanner_jax.generative.consistency import sample_multistep
 from cplanner_jax.generative.consistency import sample_onestep
 from cplanner_jax.generative.consistency import time_input
@@ -43,6 +45,7 @@ from cplanner_jax.generative.edm import edm_denoiser
 from cplanner_jax.generative.edm import edm_loss
 from cplanner_jax.generative.edm import edm_scalings
 from cplanner_jax.generative.edm import ode_step
+from cplanner_jax.generative.edm import training_sigmas
 from cplanner_jax.generative.schedules import dpm_sigmas
 from cplanner_jax.generative.schedules import ict_num_scales
 from cplanner_jax.generative.schedules import karras_boundaries

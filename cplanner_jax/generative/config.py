@@ -157,6 +157,27 @@ class DistillConfig:
                     huber_c_scale=self.huber_c_scale)
 
 
+def _check_share(owner: str, section: str, name: str, value):
+  if not 0.0 <= value <= 1.0:
+    raise ValueError(f'{owner}.{name}={value!r}: expected in [0, 1] '
+                     f'({_where(section, name)})')
+
+
+@dataclasses.dataclass(frozen=True)
+class ReconConfig:
+  """The paper's 'recon' loss.
+
+  Attributes:
+    t_max_share: the share of samples at t = T (one-step sampling's only
+      time); the others are uniform over t_1 .. t_{N-1} (T included).
+  """
+
+  t_max_share: float = _DEFAULTS.recon.t_max_share
+
+  def __post_init__(self):
+    _check_share('ReconConfig', 'recon', 't_max_share', self.t_max_share)
+
+
 @dataclasses.dataclass(frozen=True)
 class ConsistencyConfig:
   """Which loss trains the consistency decoder, and its settings.
@@ -164,12 +185,14 @@ class ConsistencyConfig:
   Attributes:
     loss: one of `LOSS_NAMES` ('recon': the paper's; 'ict'; 'distill').
     schedule: boundaries and preconditioning.
+    recon: the 'recon' loss's times (loss='recon').
     ict: iCT settings (loss='ict').
     distill: distillation settings (loss='distill').
   """
 
   loss: str = _DEFAULTS.loss
   schedule: KarrasSchedule = KarrasSchedule()
+  recon: ReconConfig = ReconConfig()
   ict: ICTConfig = ICTConfig()
   distill: DistillConfig = DistillConfig()
 
@@ -186,7 +209,12 @@ class EDMConfig:
   """The EDM diffusion decoder (Karras et al. 2022).
 
   Attributes:
-    p_mean, p_std: training noise levels ln sigma ~ N(p_mean, p_std^2).
+    p_mean, p_std: EDM's training noise levels ln sigma ~ N(p_mean,
+      p_std^2).
+    log_uniform_share: the share of training noise levels drawn instead
+      uniform in ln sigma over [sigma_min, sigma_max] (the sampler's
+      range).
+    sigma_min, sigma_max: that range.
     c_noise_scale: the network's noise feature c_noise = c_noise_scale *
       ln sigma (EDM: 0.25).
     sigma_data: preconditioning data standard deviation.
@@ -194,13 +222,22 @@ class EDMConfig:
 
   p_mean: float = _DEFAULTS.edm.p_mean
   p_std: float = _DEFAULTS.edm.p_std
+  log_uniform_share: float = _DEFAULTS.edm.log_uniform_share
+  sigma_min: float = _DEFAULTS.edm.sigma_min
+  sigma_max: float = _DEFAULTS.edm.sigma_max
   c_noise_scale: float = _DEFAULTS.edm.c_noise_scale
   sigma_data: float = _DEFAULTS.edm.sigma_data
 
   def __post_init__(self):
     _check_positive('EDMConfig', 'edm', p_std=self.p_std,
                     c_noise_scale=self.c_noise_scale,
-                    sigma_data=self.sigma_data)
+                    sigma_data=self.sigma_data, sigma_min=self.sigma_min)
+    _check_share('EDMConfig', 'edm', 'log_uniform_share',
+                 self.log_uniform_share)
+    if not self.sigma_max > self.sigma_min:
+      raise ValueError(f'EDMConfig.sigma_max={self.sigma_max!r}: expected '
+                       f'> sigma_min={self.sigma_min!r} '
+                       '(config.edm.sigma_max)')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -246,7 +283,8 @@ class GenerativeConfig:
 
 
 # Section of the ml_collections config -> the dataclass it builds.
-_SECTIONS = {'schedule': KarrasSchedule, 'ict': ICTConfig,
+_SECTIONS = {'schedule': KarrasSchedule, 'recon': ReconConfig,
+             'ict': ICTConfig,
              'distill': DistillConfig, 'edm': EDMConfig,
              'dpm_solver': DPMSolverConfig}
 
@@ -256,8 +294,11 @@ def from_config(config: Any) -> GenerativeConfig:
 
   Args:
     config: `cplanner_jax.configs.generative.get_config()` or any subset of
-      its sections (`loss`, `schedule`, `ict`, `distill`, `edm`,
-      `dpm_solver`); missing sections and fields keep their defaults.
+      its sections (`loss`, `schedule`, `recon`, `ict`, `distill`, `edm`,
+      `dpm_solver`); missing sections and fields keep their defaults (the
+      training-time sampling shares of `recon` and `edm` included: a
+      config written before them trains with today's defaults, and
+      samples exactly as before, since sampling never reads them).
 
   Raises:
     ValueError: an unknown section or field (named), or an invalid value.
@@ -273,7 +314,8 @@ def from_config(config: Any) -> GenerativeConfig:
            for name, cls in _SECTIONS.items() if name in values}
   consistency = ConsistencyConfig(
       loss=values.get('loss', ConsistencyConfig.loss),
-      **{k: parts[k] for k in ('schedule', 'ict', 'distill') if k in parts})
+      **{k: parts[k] for k in ('schedule', 'recon', 'ict', 'distill')
+         if k in parts})
   return GenerativeConfig(
       consistency=consistency,
       **{k: parts[k] for k in ('edm', 'dpm_solver') if k in parts})
@@ -284,6 +326,7 @@ def to_dict(config: GenerativeConfig) -> Mapping[str, Any]:
   c = config.consistency
   return {'loss': c.loss,
           'schedule': dataclasses.asdict(c.schedule),
+          'recon': dataclasses.asdict(c.recon),
           'ict': dataclasses.asdict(c.ict),
           'distill': dataclasses.asdict(c.distill),
           'edm': dataclasses.asdict(config.edm),

@@ -13,7 +13,9 @@ The three losses share one signature and one switch, `ConsistencyConfig.loss`:
 * 'recon', the paper's: L1(f(a + t_{n+1} z, t_{n+1}), a), n uniform over
   0 .. N - 2, i.e. t_{n+1} uniform over the N - 1 boundaries t_1 .. t_{N-1}
   (t_0 = eps is left out: f(x, eps) = x makes the loss 0 there). The
-  paper's 1-based t_{m+1}, m = 1 .. T - 1, is the same set. It regresses x0,
+  paper's 1-based t_{m+1}, m = 1 .. T - 1, is the same set. A share
+  `config.recon.t_max_share` of the samples is put at t = T instead, the
+  only time one-step sampling queries (0: the paper's). It regresses x0,
   so at T (SNR ~ 0.006) its optimum f(x_T, T) tends to the conditional
   median of a: one-step samples may collapse between modes
   (`CONSISTENCY.md`).
@@ -141,18 +143,32 @@ def _uniform_pair(rng, a, schedule):
   return boundaries[n], boundaries[n + 1]
 
 
+def recon_times(rng: jax.Array, a: jax.Array,
+                config: ConsistencyConfig) -> jax.Array:
+  """The 'recon' loss's times, `[...]` for actions `a [..., D]`: T with
+  probability `config.recon.t_max_share`, else uniform over the boundaries
+  t_1 .. t_{N-1}. With a share of 0 they are the paper's draws, bit for
+  bit (the share's own uniforms come from a key folded off `rng`)."""
+  _, t = _uniform_pair(rng, a, config.schedule)
+  share = config.recon.t_max_share
+  if share == 0:
+    return t
+  at_t_max = jax.random.uniform(jax.random.fold_in(rng, 1), t.shape) < share
+  return jnp.where(at_t_max, jnp.float32(config.schedule.t_max), t)
+
+
 def recon_loss(student_fn: ConsistencyFn, target_fn: ConsistencyFn | None,
                a: jax.Array, rng: jax.Array, *, step: jax.Array,
                config: ConsistencyConfig, teacher_denoiser=None,
                mask: jax.Array | None = None):
-  """The paper's loss: mean |f(a + t z, t) - a|, t uniform on t_1..t_{N-1}.
+  """The paper's loss: mean |f(a + t z, t) - a|, t from `recon_times`.
 
   `target_fn`, `step` and `teacher_denoiser` are unused (one signature for
   all losses; see `consistency_loss`).
   """
   del target_fn, step, teacher_denoiser
   k_t, k_z = jax.random.split(rng)
-  _, t = _uniform_pair(k_t, a, config.schedule)
+  t = recon_times(k_t, a, config)
   z = jax.random.normal(k_z, a.shape, jnp.float32)
   err = jnp.abs(student_fn(a + t[..., None] * z, t) - a)
   loss = _util.mean_over(err, _util.entry_mask(mask, a))

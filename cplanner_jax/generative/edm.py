@@ -9,6 +9,7 @@ sigma (alpha = 1).
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import jax
@@ -58,9 +59,31 @@ def edm_denoiser(net: Net, x: jax.Array, sigma: jax.Array, sigma_data: float,
   return (c_skip[..., None] * x + c_out[..., None] * out).astype(x.dtype)
 
 
+def training_sigmas(rng: jax.Array, shape: tuple[int, ...],
+                    config: EDMConfig) -> jax.Array:
+  """EDM's training noise levels, `[*shape]` float32: ln sigma ~ N(P_mean,
+  P_std^2), except a share `config.log_uniform_share` drawn uniform in
+  ln sigma over [sigma_min, sigma_max], the range the sampler queries
+  (the lognormal alone leaves its top decade almost untrained). With a
+  share of 0 they are EDM's draws, bit for bit (the mixture's own uniforms
+  come from keys folded off `rng`)."""
+  sigma = jnp.exp(config.p_mean + config.p_std *
+                  jax.random.normal(rng, shape, jnp.float32))
+  share = config.log_uniform_share
+  if share == 0:
+    return sigma
+  lo, hi = math.log(config.sigma_min), math.log(config.sigma_max)
+  log_uniform = jnp.exp(jax.random.uniform(
+      jax.random.fold_in(rng, 1), shape, jnp.float32, lo, hi))
+  # exp(ln sigma_max) rounds past sigma_max by an ulp at most.
+  log_uniform = jnp.clip(log_uniform, config.sigma_min, config.sigma_max)
+  pick = jax.random.uniform(jax.random.fold_in(rng, 2), shape) < share
+  return jnp.where(pick, log_uniform, sigma)
+
+
 def edm_loss(denoiser: Denoiser, a: jax.Array, rng: jax.Array,
              config: EDMConfig, mask: jax.Array | None = None):
-  """EDM training loss: ln sigma ~ N(P_mean, P_std^2), weighted L2.
+  """EDM training loss: sigma from `training_sigmas`, weighted L2.
 
   loss = mean over unmasked entries of lambda(sigma) (D(a + sigma z, sigma)
   - a)^2, lambda = (sigma^2 + sd^2) / (sigma sd)^2 (unit loss weight at
@@ -70,15 +93,14 @@ def edm_loss(denoiser: Denoiser, a: jax.Array, rng: jax.Array,
     denoiser: `denoiser(x, sigma)` closed over the trained parameters.
     a: [..., D] clean data (a flattened action chunk, `[B, D]`).
     rng: PRNG key.
-    config: P_mean, P_std and sigma_data.
+    config: the noise levels' law and sigma_data.
     mask: None, [..., D] or [...]; 0 entries contribute nothing.
 
   Returns:
     (loss [], aux): aux = {'mean_sigma': []}.
   """
   k_sigma, k_z = jax.random.split(rng)
-  sigma = jnp.exp(config.p_mean + config.p_std *
-                  jax.random.normal(k_sigma, a.shape[:-1], jnp.float32))
+  sigma = training_sigmas(k_sigma, a.shape[:-1], config)
   z = jax.random.normal(k_z, a.shape, jnp.float32)
   x = a + sigma[..., None] * z
   sd = config.sigma_data

@@ -11,8 +11,9 @@
      restarted with the same command goes on exactly where it was;
   3. runs `num_train_steps` jitted steps over a mesh of every device (the
      batch split over the 'data' axis, the state replicated): sample frames
-     and tokenize them in the graph, the planner's loss, Adam with the
-     one-cycle schedule and clipping, the EMA;
+     and tokenize them in the graph, the planner's loss, clipping and
+     AdamW on a warm-up + cosine schedule (`learning_rate_schedule`), the
+     EMA of the weights;
   4. every `eval_every` steps, drives the evaluator's jitted closed-loop
      rollout (`evaluate.make_batch_rollout`) with the EMA parameters on a
      fixed validation shard, logs OR, CR, PR and mAR, and keeps the best
@@ -77,23 +78,91 @@ class TrainState:
   rng: Any
 
 
+# Names accepted for `config.optimizer.schedule`.
+SCHEDULES = ('warmup_cosine', 'onecycle')
+
+
 def learning_rate_schedule(config: ml_collections.ConfigDict,
                            num_steps: int) -> optax.Schedule:
-  """PyTorch's OneCycleLR (cosine): peak `optimizer.learning_rate`."""
+  """The learning rate per step, peak `optimizer.learning_rate`.
+
+  'warmup_cosine' (the default): linear from 0 over `warmup_fraction` of
+  the run, then a cosine to `final_fraction` of the peak at the last step,
+  so the weights still move at the end and the EMA averages a moving
+  trajectory. 'onecycle': PyTorch's OneCycleLR (cosine; the schedule of
+  configs written before 'warmup_cosine', which an absent `schedule` field
+  still means), ending at peak / (div_factor * final_div_factor).
+  """
   opt = config.optimizer
-  return optax.cosine_onecycle_schedule(
-      transition_steps=max(num_steps, 1), peak_value=opt.learning_rate,
-      pct_start=opt.pct_start, div_factor=opt.div_factor,
-      final_div_factor=opt.final_div_factor)
+  num_steps = max(int(num_steps), 1)
+  name = opt.get('schedule', 'onecycle')
+  if name not in SCHEDULES:
+    raise ValueError(f'config.optimizer.schedule={name!r}: expected one of '
+                     f'{SCHEDULES}')
+  if name == 'onecycle':
+    return optax.cosine_onecycle_schedule(
+        transition_steps=num_steps, peak_value=opt.learning_rate,
+        pct_start=opt.pct_start, div_factor=opt.div_factor,
+        final_div_factor=opt.final_div_factor)
+  if not 0.0 <= opt.warmup_fraction < 1.0:
+    raise ValueError(f'config.optimizer.warmup_fraction='
+                     f'{opt.warmup_fraction}: expected in [0, 1)')
+  if not 0.0 <= opt.final_fraction <= 1.0:
+    raise ValueError(f'config.optimizer.final_fraction='
+                     f'{opt.final_fraction}: expected in [0, 1]')
+  warmup = int(round(opt.warmup_fraction * num_steps))
+  # optax's decay_steps counts the warm-up; the cosine ends at the last
+  # step taken (num_steps - 1), where the rate is final_fraction x peak.
+  return optax.warmup_cosine_decay_schedule(
+      init_value=0.0, peak_value=opt.learning_rate, warmup_steps=warmup,
+      decay_steps=max(num_steps - 1, warmup + 1),
+      end_value=opt.learning_rate * opt.final_fraction)
+
+
+def weight_decay_mask(params: Any) -> Any:
+  """True for the leaves AdamW decays: the weight matrices ('kernel' of
+  every Dense, attention projection and GRU gate). Biases, LayerNorm
+  scales and offsets and the learned embeddings (`nn.Embed` tables, the
+  position embedding, the CLS token) are not decayed: shrinking a
+  LayerNorm scale or a bias toward 0 is not a smoothness prior on the
+  function, it only fights the normalisation or shifts the outputs."""
+  return jax.tree_util.tree_map_with_path(
+      lambda path, _: getattr(path[-1], 'key', None) == 'kernel', params)
 
 
 def make_optimizer(config: ml_collections.ConfigDict,
                    schedule: optax.Schedule) -> optax.GradientTransformation:
-  """Clipping, then Adam on `schedule`."""
+  """Clipping, then AdamW on `schedule` (weight decay on
+  `weight_decay_mask`'s leaves; 0, or a config without the field, is
+  Adam)."""
   opt = config.optimizer
-  return optax.chain(optax.clip_by_global_norm(opt.grad_clip_norm),
-                     optax.adam(schedule, b1=opt.b1, b2=opt.b2,
-                                eps=opt.eps))
+  weight_decay = float(opt.get('weight_decay', 0.0))
+  if weight_decay < 0:
+    raise ValueError(f'config.optimizer.weight_decay={weight_decay}: '
+                     'expected >= 0')
+  if weight_decay == 0:
+    update = optax.adam(schedule, b1=opt.b1, b2=opt.b2, eps=opt.eps)
+  else:
+    update = optax.adamw(schedule, b1=opt.b1, b2=opt.b2, eps=opt.eps,
+                         weight_decay=weight_decay, mask=weight_decay_mask)
+  return optax.chain(optax.clip_by_global_norm(opt.grad_clip_norm), update)
+
+
+def ema_decay_at(config: ml_collections.ConfigDict,
+                 step: jax.Array) -> jax.Array:
+  """The EMA decay of optimiser step `step` (0-based): `ema_decay`, capped
+  by (1 + step) / (10 + step) when `ema_warmup` is on, so the average of a
+  short run is not dominated by the initial weights (at decay 0.999 they
+  would keep 0.999^1000 = 37 % of the weight after 1,000 steps).
+
+  Returns:
+    [] float32.
+  """
+  decay = jnp.float32(config.ema_decay)
+  if not config.get('ema_warmup', False):
+    return decay
+  step = jnp.asarray(step, jnp.float32)
+  return jnp.minimum(decay, (1.0 + step) / (10.0 + step))
 
 
 def sample_config(config: ml_collections.ConfigDict
@@ -213,7 +282,7 @@ class Trainer:
   def _make_step(self):
     planner, gen, sample_cfg = self.planner, self.generative, self.samples
     optimizer = self.optimizer
-    decay = float(self.config.ema_decay)
+    config = self.config
     teacher_planner = None if self.teacher is None else self.teacher[0]
 
     def step(state: TrainState, batch: dataset_lib.TrainingScenario,
@@ -234,6 +303,7 @@ class Trainer:
       updates, opt_state = optimizer.update(grads, state.opt_state,
                                             state.params)
       params = optax.apply_updates(state.params, updates)
+      decay = ema_decay_at(config, state.step)
       ema = jax.tree.map(lambda e, p: decay * e + (1.0 - decay) * p,
                          state.ema_params, params)
       grad_norm = optax.tree.norm(grads)

@@ -90,15 +90,19 @@ def test_masks_remove_entries_from_every_loss(name):
       rtol=1e-6)
 
 
-def test_edm_loss_masks_and_its_optimum_is_one():
+@pytest.mark.parametrize('log_uniform_share', [0.0, None])
+def test_edm_loss_masks_and_its_optimum_is_one(log_uniform_share):
   # For data N(0, sd^2) the ideal denoiser's error is the posterior
   # variance sd^2 sigma^2 / (sd^2 + sigma^2), which the EDM weight
-  # (sigma^2 + sd^2) / (sigma sd)^2 turns into exactly 1 at every sigma.
-  config = generative.EDMConfig()
+  # (sigma^2 + sd^2) / (sigma sd)^2 turns into exactly 1 at every sigma:
+  # under EDM's lognormal alone (share 0) and the default mixture (None).
+  config = (generative.EDMConfig() if log_uniform_share is None else
+            generative.EDMConfig(log_uniform_share=log_uniform_share))
   a = 0.5 * jax.random.normal(jax.random.PRNGKey(5), (20_000, D))
   loss, aux = generative.edm_loss(TEACHER, a, RNG, config)
   np.testing.assert_allclose(float(loss), 1.0, rtol=0.02)
-  assert 0.1 < float(aux['mean_sigma']) < 1.0  # exp(-1.2 + 1.2^2 / 2) = 0.5
+  if log_uniform_share == 0:
+    assert 0.1 < float(aux['mean_sigma']) < 1.0  # exp(-1.2 + 1.2^2 / 2) = 0.5
   mask = jnp.ones(a.shape).at[:, 3:].set(0)
   masked = generative.edm_loss(TEACHER, jnp.where(mask > 0, a, 9.0), RNG,
                                config, mask=mask)[0]
@@ -114,16 +118,25 @@ def _record(seen, out=None):
   return fn
 
 
-def test_recon_draws_every_boundary_but_eps():
+@pytest.mark.parametrize('t_max_share', [0.0, None])
+def test_recon_draws_every_boundary_but_eps(t_max_share):
+  # Share 0: the paper's draws; None: the default share at T on top.
+  config = (CONFIGS['recon'] if t_max_share is None else
+            generative.ConsistencyConfig(
+                loss='recon',
+                recon=generative.ReconConfig(t_max_share=t_max_share)))
+  share = config.recon.t_max_share
   seen = []
   a = jnp.zeros((40_000, 1))
   loss, aux = generative.recon_loss(_record(seen), None, a, RNG, step=0,
-                                    config=CONFIGS['recon'])
+                                    config=config)
   t, = seen
   boundaries = np.asarray(generative.karras_boundaries(SCHEDULE))
   np.testing.assert_array_equal(np.unique(t), boundaries[1:])
   counts = np.unique(t, return_counts=True)[1]
-  assert counts.min() > 0.8 * 40_000 / 39  # uniform over 39 values
+  # uniform over 39 values (T's own share aside)
+  assert counts[:-1].min() > 0.8 * (1 - share) * 40_000 / 39
+  assert counts[-1] > 0.8 * (share + (1 - share) / 39) * 40_000
   # f = x returns the noisy input: L1 = E|t z| = t sqrt(2 / pi).
   np.testing.assert_allclose(float(loss),
                              np.mean(t) * math.sqrt(2 / math.pi), rtol=0.03)
