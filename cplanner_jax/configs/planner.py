@@ -77,6 +77,16 @@ def get_config(size: str = 'paper') -> ml_collections.ConfigDict:
   config.action.horizon = 1
   config.action.ranges = ml_collections.ConfigDict({
       'dx': (-0.14, 6.0), 'dy': (-0.35, 0.35), 'dyaw': (-0.15, 0.15)})
+  # Standardisation (models/actions.py): the trainer fits `mean` and `std`
+  # of the range-normalised expert steps (dx, dy, dyaw) on the training
+  # data before the run, when they are None, and writes them into the
+  # workdir's config.json, so evaluation encodes as training did. The model
+  # then sees each dimension at mean 0 and std generative sigma_data (0.5),
+  # instead of dy and dyaw decisions of ~0.01 on the ranges. False, or a
+  # config.json without these fields: the ranges alone (as before).
+  config.action.standardize = True
+  config.action.mean = None  # (dx, dy, dyaw), fitted
+  config.action.std = None  # (dx, dy, dyaw), fitted
 
   if size == 'small':
     config.encoder.update(num_layers=2, width=64, num_heads=4, ffn_width=128)

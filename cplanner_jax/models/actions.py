@@ -6,11 +6,25 @@ the ego frame at that step, applied with `sim.dynamics.DeltaLocal`. A model
 predicts H steps ([..., H, 3], flattened to [..., H * 3] for the generative
 core); the planner executes the first and replans every step.
 
-Normalisation is an affine map per dimension from LatentDriver's ranges
-(dx [-0.14, 6] m, dy [-0.35, 0.35] m, dyaw [-0.15, 0.15] rad per step) onto
-[-1, 1]. With actions in [-1, 1], `SIGMA_DATA = 0.5` is the data scale the
-consistency and EDM preconditionings assume (CONSISTENCY.md): c_skip, c_out
-and c_in of `cplanner_jax.generative` are written for it.
+Encoding (`normalize`, and its inverse `denormalize`) is two affine maps
+per dimension. First LatentDriver's ranges (dx [-0.14, 6] m, dy [-0.35,
+0.35] m, dyaw [-0.15, 0.15] rad per step) onto [-1, 1]. Then, when the
+action space carries training statistics (`mean`, `std` of those
+range-normalised expert steps over the training data, fitted by the
+trainer, `cplanner_jax.train.action_statistics`), a standardisation to mean
+0 and std `SIGMA_DATA` = 0.5 per dimension: the data scale the consistency
+and EDM preconditionings assume (c_skip, c_out and c_in of
+`cplanner_jax.generative`; `generative.schedule.sigma_data`).
+
+Why: on the ranges alone the generated suite's expert steps have std 0.19
+(dx), 0.010 (dy) and 0.088 (dyaw), so a lateral correction or a steering
+decision is a residual of ~0.01 that the noise and the loss barely see.
+Standardised, each dimension is a unit-scale decision (dy x 48, dyaw x 5.7,
+dx x 2.6). It is chosen over a residual from the constant-velocity step
+because it needs nothing but the action itself at every call site (the
+samples, the policy, PlanT's waypoint GRU) and treats every learned method
+alike. An action space without statistics (a config.json written before
+them, an untrained planner) is the range map alone, bit for bit as before.
 """
 
 from __future__ import annotations
@@ -27,26 +41,36 @@ from cplanner_jax.data import datatypes
 from cplanner_jax.sim.dynamics import DeltaLocal
 from cplanner_jax.sim.dynamics import base
 
-# The data standard deviation the preconditioning assumes for actions
-# scaled to [-1, 1] (CONSISTENCY.md).
+# The data standard deviation the preconditioning assumes: standardised
+# actions have exactly this std per dimension, range-normalised ones about
+# it at most (CONSISTENCY.md).
 SIGMA_DATA = 0.5
+# The smallest std a standardisation divides by (range-normalised units):
+# a dimension that never varies in a (toy) training split would divide by 0.
+MIN_STD = 1e-3
 ACTION_DIM = 3  # (dx, dy, dyaw)
 NAMES = ('dx', 'dy', 'dyaw')
 
 
 @dataclasses.dataclass(frozen=True)
 class ActionSpace:
-  """Horizon and normalisation ranges (hashable: a static argument).
+  """Horizon, normalisation ranges and statistics (hashable: a static
+  argument).
 
   Attributes:
     horizon: H, the steps a model predicts.
     low, high: per-dimension (dx m, dy m, dyaw rad) range of one step that
       maps onto [-1, 1].
+    mean, std: per-dimension mean and std of the range-normalised expert
+      steps over the training data (None: no standardisation). Every
+      horizon step shares them.
   """
 
   horizon: int = 1
   low: tuple[float, float, float] = (-0.14, -0.35, -0.15)
   high: tuple[float, float, float] = (6.0, 0.35, 0.15)
+  mean: tuple[float, float, float] | None = None
+  std: tuple[float, float, float] | None = None
 
   def __post_init__(self):
     if self.horizon < 1:
@@ -56,6 +80,20 @@ class ActionSpace:
     if not all(h > l for l, h in zip(self.low, self.high)):
       raise ValueError(f'action ranges must have high > low, got '
                        f'low={self.low}, high={self.high}')
+    if (self.mean is None) != (self.std is None):
+      raise ValueError('action.mean and action.std: give both or neither, '
+                       f'got mean={self.mean}, std={self.std}')
+    if self.mean is not None:
+      if len(self.mean) != ACTION_DIM or len(self.std) != ACTION_DIM:
+        raise ValueError('action.mean and action.std need 3 entries (dx, '
+                         f'dy, dyaw), got {self.mean}, {self.std}')
+      if not all(s >= MIN_STD for s in self.std):
+        raise ValueError(f'action.std={self.std}: expected >= {MIN_STD} '
+                         'per dimension')
+
+  @property
+  def standardized(self) -> bool:
+    return self.mean is not None
 
   @property
   def dim(self) -> int:
@@ -64,13 +102,23 @@ class ActionSpace:
 
   @classmethod
   def from_config(cls, config: Any) -> 'ActionSpace':
-    """From the planner config's `action` block (or an `ActionSpace`)."""
+    """From the planner config's `action` block (or an `ActionSpace`).
+
+    Standardised with `mean` and `std` when `standardize` is true and they
+    are set; `standardize` absent (a config.json written before it), false,
+    or statistics not fitted yet (None): the ranges alone.
+    """
     if isinstance(config, cls):
       return config
     ranges = config['ranges']
+    stats = {'mean': None, 'std': None}
+    if config.get('standardize', False) and (
+        config.get('mean') is not None or config.get('std') is not None):
+      stats = {name: None if config.get(name) is None else
+               tuple(float(v) for v in config[name]) for name in stats}
     return cls(horizon=int(config['horizon']),
                low=tuple(float(ranges[n][0]) for n in NAMES),
-               high=tuple(float(ranges[n][1]) for n in NAMES))
+               high=tuple(float(ranges[n][1]) for n in NAMES), **stats)
 
 
 def _affine(space: ActionSpace):
@@ -79,29 +127,60 @@ def _affine(space: ActionSpace):
   return (high + low) / 2, (high - low) / 2  # centre, half range
 
 
+def _standardization(space: ActionSpace):
+  """(mean, std / SIGMA_DATA) of the range-normalised steps, `[3]` each."""
+  return (np.asarray(space.mean, np.float32),
+          np.asarray(space.std, np.float32) / np.float32(SIGMA_DATA))
+
+
+def standardize(normalized: jax.Array, space: ActionSpace) -> jax.Array:
+  """Range-normalised `[..., 3]` -> the model's encoding `[..., 3]`: mean 0
+  and std SIGMA_DATA per dimension over the training data (unchanged for a
+  space without statistics)."""
+  normalized = jnp.asarray(normalized, jnp.float32)
+  if not space.standardized:
+    return normalized
+  mean, scale = _standardization(space)
+  return (normalized - mean) / scale
+
+
+def unstandardize(encoded: jax.Array, space: ActionSpace) -> jax.Array:
+  """The inverse of `standardize` (up to float32 rounding)."""
+  encoded = jnp.asarray(encoded, jnp.float32)
+  if not space.standardized:
+    return encoded
+  mean, scale = _standardization(space)
+  return encoded * scale + mean
+
+
 def normalize(actions: jax.Array, space: ActionSpace = ActionSpace(), *,
               clip: bool = False) -> jax.Array:
-  """Raw steps `[..., 3]` (m, m, rad) -> `[..., 3]` in [-1, 1] on the range.
+  """Raw steps `[..., 3]` (m, m, rad) -> the model's encoding `[..., 3]`:
+  onto [-1, 1] on the ranges, then `standardize`d if `space` has
+  statistics.
 
   Not clipped by default: a logged step outside the ranges (e.g. a yaw jump
   of a standing car) maps outside [-1, 1], and the training pipeline decides
-  whether to clip or mask it. `clip=True` clips to [-1, 1].
+  whether to clip or mask it. `clip=True` clips to [-1, 1] on the ranges
+  (before the standardisation).
   """
   centre, half = _affine(space)
   out = (jnp.asarray(actions, jnp.float32) - centre) / half
-  return jnp.clip(out, -1.0, 1.0) if clip else out
+  return standardize(jnp.clip(out, -1.0, 1.0) if clip else out, space)
 
 
 def denormalize(normalized: jax.Array, space: ActionSpace = ActionSpace(), *,
                 clip: bool = True) -> jax.Array:
-  """`[..., 3]` normalised -> raw steps `[..., 3]` (m, m, rad).
+  """The model's encoding `[..., 3]` -> raw steps `[..., 3]` (m, m, rad).
 
-  Clipped to [-1, 1] first by default: a sample beyond the training range
-  (a one-step consistency sample is not bounded) is executed at the range's
-  edge, never beyond it. `clip=False` is the exact inverse of `normalize`.
+  Clipped to [-1, 1] on the ranges first by default (after undoing the
+  standardisation): a sample beyond the training range (a one-step
+  consistency sample is not bounded) is executed at the range's edge, never
+  beyond it. `clip=False` is the inverse of `normalize` (exact without
+  statistics, to float32 rounding with them).
   """
   centre, half = _affine(space)
-  normalized = jnp.asarray(normalized, jnp.float32)
+  normalized = unstandardize(normalized, space)
   if clip:
     normalized = jnp.clip(normalized, -1.0, 1.0)
   return normalized * half + centre

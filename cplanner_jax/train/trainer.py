@@ -4,8 +4,10 @@
 
 `train(config, workdir)`:
   1. builds the TFDS training dataset from `config.data.train_path` if it is
-     not on disk yet (process 0; the others wait), and opens grain's loader
-     on this process's shard;
+     not on disk yet (process 0; the others wait), fits the action
+     standardisation on it (`action_statistics`, cached beside it; written
+     into the workdir's config.json), and opens grain's loader on this
+     process's shard;
   2. restores the latest checkpoint of `workdir` if there is one (params,
      optimiser, EMA, RNG and the loader's position), so a killed run
      restarted with the same command goes on exactly where it was;
@@ -47,6 +49,7 @@ from cplanner_jax.models import example_observation, make_planner
 from cplanner_jax.planning import policy as policy_lib
 from cplanner_jax.sim.config import sim_config_from
 from cplanner_jax.planning import checkpoint as ckpt
+from cplanner_jax.train import action_statistics
 from cplanner_jax.train import dataset as dataset_lib
 from cplanner_jax.train import loader as loader_lib
 from cplanner_jax.train import losses
@@ -223,6 +226,28 @@ def _check_student_fits(student, generative_config, teacher, teacher_params,
         'config.init_from_teacher=False)')
 
 
+def distills(config: ml_collections.ConfigDict) -> bool:
+  """Whether the run is consistency distillation from a teacher."""
+  return (config.planner.kind == 'consistency'
+          and config.generative.loss == 'distill')
+
+
+def with_teacher_actions(config: ml_collections.ConfigDict,
+                         teacher_config: ml_collections.ConfigDict
+                         ) -> ml_collections.ConfigDict:
+  """`config` encoding actions as the teacher does: the teacher's denoiser
+  defines the distillation targets in its own action encoding, so its
+  standardisation (or its absence, for a teacher from before it) is the
+  student's too."""
+  config = config.copy_and_resolve_references()
+  theirs = teacher_config.planner.action
+  config.planner.action.standardize = bool(theirs.get('standardize', False))
+  for name in ('mean', 'std'):
+    value = theirs.get(name, None)
+    config.planner.action[name] = None if value is None else tuple(value)
+  return config
+
+
 class Trainer:
   """The pieces of one run (built once; `train` drives them)."""
 
@@ -239,8 +264,7 @@ class Trainer:
     self.optimizer = make_optimizer(config, self.schedule)
     self.mesh = sharding.make_mesh()
     self.teacher = None
-    if (config.planner.kind == 'consistency'
-        and self.generative.consistency.loss == 'distill'):
+    if distills(config):
       if not config.teacher_checkpoint:
         raise ValueError("loss='distill' needs config.teacher_checkpoint "
                          '(a trained diffusion_planner workdir)')
@@ -251,6 +275,10 @@ class Trainer:
                          f'{config.teacher_checkpoint!r} holds a '
                          f'{teacher.kind!r} planner; distillation needs a '
                          'diffusion one')
+      config = with_teacher_actions(config, teacher_config)
+      self.config = config
+      self.planner = make_planner(config.planner, self.tokenizer)
+      self.samples = sample_config(config)
       if config.init_from_teacher:
         _check_student_fits(self.planner, self.generative, teacher,
                             teacher_params, teacher_config, self.tokenizer)
@@ -477,11 +505,15 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
   Raises:
     TrainingDivergedError: a NaN or Inf loss (the message names the step).
   """
+  check_config(config)
+  builder = prepare_dataset(config)
+  if not distills(config):  # a student takes its teacher's encoding
+    config = action_statistics.fit_config(config, builder)
   trainer = Trainer(config, workdir)
+  config = trainer.config
   workdir = trainer.workdir
   if _is_main():
     ckpt.save_config(workdir, config)
-  builder = prepare_dataset(config)
   per_process = config.batch_size // jax.process_count()
   loader = loader_lib.make_loader(
       builder, 'train', batch_size=per_process, seed=int(config.seed),

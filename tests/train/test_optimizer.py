@@ -172,6 +172,11 @@ def test_the_saved_planner_is_the_ema_of_the_run(train_config, tmp_path):
                ema)
   assert any(jax.tree.leaves(jax.tree.map(
       lambda a, b: bool(np.any(a != b)), ema, raw)))
+  # The run's config.json holds the action statistics it trained with.
+  _, _, saved = checkpoints.load_planner(tmp_path)
+  assert saved.planner.action.standardize
+  assert len(saved.planner.action.mean) == 3
+  assert all(s > 0 for s in saved.planner.action.std)
   # The last step's EMA update, with its warmed-up decay (0.31 at step 3,
   # below the tiny config's ema_decay 0.5).
   decay = float(trainer.ema_decay_at(train_config, steps - 1))
