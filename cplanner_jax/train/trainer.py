@@ -499,6 +499,26 @@ def prepare_dataset(config: ml_collections.ConfigDict
   return builder
 
 
+def check_resumed_encoding(workdir: pathlib.Path,
+                           config: ml_collections.ConfigDict) -> None:
+  """Raises ValueError, naming the fields, if `workdir` holds checkpoints
+  trained with another action encoding than `config`'s (e.g. a run begun
+  before standardisation, resumed with today's defaults)."""
+  previous = workdir / ckpt.CONFIG_FILE
+  kept = workdir / ckpt.CHECKPOINTS
+  if not (previous.exists() and kept.is_dir() and any(kept.iterdir())):
+    return
+  theirs = actions_lib.ActionSpace.from_config(ml_collections.ConfigDict(
+      json.loads(previous.read_text())).planner.action)
+  ours = actions_lib.ActionSpace.from_config(config.planner.action)
+  if theirs != ours:
+    raise ValueError(
+        f'{workdir}: its checkpoints were trained with the action encoding '
+        f'{theirs} ({previous}), this config gives {ours}; resume with '
+        'the same config.planner.action (standardize, mean, std), or '
+        'train in a new workdir')
+
+
 def train(config: ml_collections.ConfigDict, workdir) -> dict:
   """Trains (or resumes) `config` in `workdir`; returns the last metrics.
 
@@ -512,6 +532,7 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
   trainer = Trainer(config, workdir)
   config = trainer.config
   workdir = trainer.workdir
+  check_resumed_encoding(workdir, config)
   if _is_main():
     ckpt.save_config(workdir, config)
   per_process = config.batch_size // jax.process_count()

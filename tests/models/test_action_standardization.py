@@ -105,3 +105,16 @@ def test_moments_floor_a_constant_dimension_and_refuse_no_data():
   assert std[1] == actions.MIN_STD
   with pytest.raises(ValueError, match='frame_range'):
     action_statistics.moments(np.zeros((0, 3)))
+
+
+def test_the_committed_checkpoints_keep_the_range_encoding():
+  # Their config.json predates standardisation: same encoding as when they
+  # were trained (their actions are unchanged bit for bit).
+  import json
+  import pathlib
+  root = pathlib.Path(__file__).resolve().parents[2] / 'checkpoints'
+  for name in ('demo', 'demo_mlp'):
+    config = json.loads((root / name / 'config.json').read_text())
+    assert 'standardize' not in config['planner']['action'], name
+    assert actions.ActionSpace.from_config(
+        config['planner']['action']) == RANGES

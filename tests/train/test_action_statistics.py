@@ -6,6 +6,7 @@ import pathlib
 
 import jax
 import numpy as np
+import pytest
 
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import reader
@@ -64,3 +65,17 @@ def test_the_statistics_are_the_training_splits(train_config):
   train_config.planner.action.standardize = False
   assert action_statistics.fit_config(
       train_config, builder).planner.action.mean is None
+
+
+def test_a_run_does_not_resume_under_another_action_encoding(train_config,
+                                                             tmp_path):
+  from cplanner_jax.planning import checkpoint
+  fitted = train_config.copy_and_resolve_references()
+  fitted.planner.action.mean = (0.1, 0.0, 0.0)
+  fitted.planner.action.std = (0.2, 0.01, 0.1)
+  checkpoint.save_config(tmp_path, fitted)
+  trainer.check_resumed_encoding(tmp_path, train_config)  # no checkpoint
+  (tmp_path / checkpoint.CHECKPOINTS / '1').mkdir(parents=True)
+  trainer.check_resumed_encoding(tmp_path, fitted)  # the same encoding
+  with pytest.raises(ValueError, match='config.planner.action'):
+    trainer.check_resumed_encoding(tmp_path, train_config)
