@@ -19,10 +19,19 @@ import ml_collections
 from cplanner_jax.configs import evaluate as evaluate_config
 from cplanner_jax.configs import generative as generative_config
 from cplanner_jax.configs import planner as planner_config
+from cplanner_jax.configs import reproduce as reproduce_config
 from cplanner_jax.configs import tokenizer as tokenizer_config
 
 # WOMD v1.1 training split (PAPER.md).
 WOMD_TRAIN_SCENARIOS = 487_002
+
+# The checkpoint-selection split: generated validation scenarios of a seed
+# no table reports.
+SELECTION_SEED = 100
+SELECTION_PATH = 'data_cache/suite/selection/validation.tfrecord*'
+REPORTED_PATHS = (reproduce_config.get_config().data.path,
+                  'out/demo/validation/validation.tfrecord*',
+                  'data_cache/suite/validation/validation.tfrecord*')
 
 
 def get_config(kind: str = 'consistency',
@@ -59,14 +68,30 @@ def get_config(kind: str = 'consistency',
   config.data.frame_range = (10, 89)
   config.data.read_threads = 2  # grain's reader threads per process
   config.data.prefetch = 4  # batches
-  # Ego start perturbation with expert correction (off: probability 0).
+  # States off the log, labelled with the expert's way back
+  # (train/samples.py). Each expert step removes 1 / correction_steps of the
+  # ego's offset from the log (pose and yaw): back over about a second.
+  config.data.correction_steps = 10
+  # Ego start perturbation: a biased drift of `drift_steps` clipped
+  # DeltaLocal steps from the log, then 0..max_correction_steps expert
+  # steps. On by default: without it nothing in the data shows a way back
+  # from an offset (issue 22: OR 64 -> 3, CR 35 -> 5 on a fresh split).
   config.data.perturbation = ml_collections.ConfigDict()
-  config.data.perturbation.probability = 0.0
-  config.data.perturbation.max_lateral = 1.0  # m
+  config.data.perturbation.probability = 0.5
+  config.data.perturbation.max_lateral = 1.0  # m, drift over drift_steps
   config.data.perturbation.max_longitudinal = 1.0  # m
   config.data.perturbation.max_yaw = 0.15  # rad
   config.data.perturbation.max_speed_scale = 0.3
   config.data.perturbation.max_correction_steps = 5
+  config.data.perturbation.drift_steps = 5
+  # Closed-loop aggregation (DAgger-style): the first `frames` of each
+  # scenario's frames are states the trained policy reaches after
+  # `rollout_steps` steps from the log, in the graph (0: off; it costs about
+  # rollout_steps planner calls per aggregated frame).
+  config.data.aggregation = ml_collections.ConfigDict()
+  config.data.aggregation.frames = 0
+  config.data.aggregation.rollout_steps = 5
+  config.data.aggregation.params = 'ema'  # 'ema' | 'current'
 
   # Adam with PyTorch's OneCycleLR: `learning_rate` is the peak (the lr the
   # paper gives Adam); it warms up from peak / div_factor over pct_start of
@@ -91,11 +116,20 @@ def get_config(kind: str = 'consistency',
   # (generative.schedule.time_scale = generative.edm.c_noise_scale).
   config.init_from_teacher = True
 
-  # Closed-loop validation inside training: the evaluator's batch rollout
-  # on a fixed shard, driven by the EMA parameters.
+  # Closed-loop validation inside training, which also selects the kept
+  # checkpoint: the evaluator's batch rollout on a fixed shard, driven by the
+  # EMA parameters. Its split is a held-out one of its own generator seed
+  # (SELECTION_SEED), never one the tables report:
+  #   python -m cplanner_jax.data.generate --split validation \
+  #       --num-scenarios 200 --seed 100 --out data_cache/suite/selection
   config.validation = ml_collections.ConfigDict()
-  config.validation.path = 'data_cache/suite/validation/validation.tfrecord*'
-  config.validation.num_scenarios = 64  # 0: no closed-loop validation
+  config.validation.path = SELECTION_PATH
+  config.validation.num_scenarios = 200  # 0: no closed-loop validation
+  # The splits the tables report (the reproduction table, `make demo` and
+  # the README's earlier validation split, all of validation seed 0): the
+  # trainer refuses to train or select on any of them, by path, shared
+  # file or generator stream (`trainer.check_selection`).
+  config.validation.reported_paths = REPORTED_PATHS
   config.validation.chunk_size = 4
   # The kept best checkpoint minimises (or maximises) this summary entry:
   # 'CR', 'OR', 'PR', 'mAR', 'failure' (collision or off-road, %).

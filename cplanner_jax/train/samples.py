@@ -11,19 +11,35 @@ frame is a log-replay `SimulatorState` (every object at its logged pose),
 and the project's tokenizer turns it into the planner's observation, the
 same function the closed-loop rollout calls.
 
-Perturbation (`PerturbationConfig`, off by default): the ego's pose and
-speed at the drawn frame are offset, then k in [0, max_correction_steps]
-expert correction steps are replayed with the dynamics (each the DeltaLocal
-step toward the ego's next logged pose, clipped to the action ranges) while
-the other objects follow their log. The sample is the state reached, and its
-first target is the correction from there: states off the log, labelled
-with the way back (ChauffeurNet-style). The same code would take states
-from the simulator instead of the log.
+States off the log, labelled with the way back (ChauffeurNet-style; both
+off by default, `probability 0` and `aggregation.frames 0` give the plain
+log-replay samples):
+* Perturbation (`PerturbationConfig`): from the logged state
+  `drift_steps` frames before the drawn frame, the ego drives that many
+  steps of its logged DeltaLocal action plus a constant bias (a speed scale,
+  a lateral and a yaw drift per step), each step clipped to the action
+  ranges and applied by the simulator (`sim.env.step`, the other objects on
+  their log). The pose reached is one the ego's own dynamics reach, its
+  velocity the displacement of its last step, as in closed loop. Then
+  k in [0, max_correction_steps] expert correction steps are driven, and
+  the sample is the state reached.
+* Aggregation (`AggregationConfig`, DAgger-style): the first
+  `aggregation.frames` of each scenario's frames start `rollout_steps`
+  frames earlier on the log and are driven there by the policy being
+  trained (its EMA or current parameters, passed to `make_samples`), inside
+  the graph; the sample is the state the policy reached.
+Both are labelled by `correction_targets`: the expert aims each step at
+the logged pose one step on, offset by (1 - 1 / correction_steps) of the
+ego's present offset from the log (in the log's frame, yaw included), and
+the step is clipped to the action ranges. The offset shrinks geometrically
+(the labels return to the log over about `correction_steps` steps, never in
+one jump), and the H targets chain those steps from the sample's pose.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from typing import Callable
 
 import chex
 import jax
@@ -33,6 +49,8 @@ from flax import struct
 from cplanner_jax import tokenize
 from cplanner_jax.data import datatypes
 from cplanner_jax.models import actions as actions_lib
+from cplanner_jax.sim import env
+from cplanner_jax.sim.config import SimConfig
 from cplanner_jax.sim.dynamics import DeltaLocal
 from cplanner_jax.sim.dynamics import base as dynamics_base
 from cplanner_jax.sim.state import SimulatorState
@@ -45,14 +63,22 @@ from cplanner_jax.train.dataset import TrainingScenario
 class PerturbationConfig:
   """Ego start perturbation (`config.data.perturbation`).
 
+  The drift adds, to each of `drift_steps` logged DeltaLocal steps, dx x
+  (s - 1) and a lateral and yaw bias of (lateral, yaw) / drift_steps, plus
+  longitudinal / drift_steps to dx: without clipping and rotation the pose
+  reached is about (longitudinal, lateral, yaw) off the log (more laterally
+  when the yaw drift turns the later steps).
+
   Attributes:
     probability: fraction of samples perturbed (0 = off).
-    max_lateral: uniform lateral offset bound, m.
-    max_longitudinal: uniform longitudinal offset bound, m.
-    max_yaw: uniform heading offset bound, rad.
-    max_speed_scale: the ego's speed is scaled by U(1 - s, 1 + s).
-    max_correction_steps: expert correction steps replayed before the
-      sample is taken, drawn uniformly in [0, this].
+    max_lateral: uniform bound of the lateral drift, m.
+    max_longitudinal: uniform bound of the longitudinal drift, m.
+    max_yaw: uniform bound of the heading drift, rad.
+    max_speed_scale: the drift's dx is scaled by s ~ U(1 - this, 1 + this).
+    max_correction_steps: expert correction steps driven after the drift,
+      before the sample is taken, drawn uniformly in [0, this].
+    drift_steps: steps the biased drift lasts (<= `frame_range[0]`: it
+      starts that many frames before the drawn frame).
   """
 
   probability: float = 0.0
@@ -61,6 +87,7 @@ class PerturbationConfig:
   max_yaw: float = 0.15
   max_speed_scale: float = 0.3
   max_correction_steps: int = 5
+  drift_steps: int = 5
 
   def __post_init__(self):
     if not 0.0 <= self.probability <= 1.0:
@@ -68,6 +95,40 @@ class PerturbationConfig:
                        'expected in [0, 1]')
     if self.max_correction_steps < 0:
       raise ValueError('data.perturbation.max_correction_steps must be >= 0')
+    if self.drift_steps < 1:
+      raise ValueError('data.perturbation.drift_steps must be >= 1')
+
+
+AGGREGATION_PARAMS = ('ema', 'current')
+
+
+@dataclasses.dataclass(frozen=True)
+class AggregationConfig:
+  """Closed-loop aggregation (`config.data.aggregation`), DAgger-style.
+
+  Attributes:
+    frames: of each scenario's `frames_per_scenario` frames, the first this
+      many are states the policy reached (0 = off). A static count, so the
+      rollouts cost only what they add.
+    rollout_steps: steps the policy drives from the log before the sample
+      (<= `frame_range[0]`).
+    params: 'ema' (the weights validation evaluates) or 'current'.
+  """
+
+  frames: int = 0
+  rollout_steps: int = 5
+  params: str = 'ema'
+
+  def __post_init__(self):
+    if self.frames < 0:
+      raise ValueError(f'data.aggregation.frames={self.frames}: expected '
+                       '>= 0')
+    if self.rollout_steps < 1:
+      raise ValueError(f'data.aggregation.rollout_steps='
+                       f'{self.rollout_steps}: expected >= 1')
+    if self.params not in AGGREGATION_PARAMS:
+      raise ValueError(f'data.aggregation.params={self.params!r}: expected '
+                       f'one of {AGGREGATION_PARAMS}')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,6 +142,9 @@ class SampleConfig:
     tokenizer: the observation layout.
     action_space: horizon and normalisation of the targets.
     perturbation: off by default.
+    aggregation: off by default.
+    correction_steps: r of `correction_targets`: each expert step removes
+      1 / r of the ego's offset from the log.
   """
 
   frames_per_scenario: int = 1
@@ -89,6 +153,8 @@ class SampleConfig:
   tokenizer: TokenizerConfig = TokenizerConfig()
   action_space: actions_lib.ActionSpace = actions_lib.ActionSpace()
   perturbation: PerturbationConfig = PerturbationConfig()
+  aggregation: AggregationConfig = AggregationConfig()
+  correction_steps: int = 10
 
   def __post_init__(self):
     if self.frames_per_scenario < 1:
@@ -97,6 +163,24 @@ class SampleConfig:
     if not 0 <= lo <= hi < datatypes.NUM_FRAMES - 1:
       raise ValueError(f'data.frame_range={self.frame_range}: expected 0 <= '
                        f'first <= last < {datatypes.NUM_FRAMES - 1}')
+    if self.correction_steps < 1:
+      raise ValueError(f'data.correction_steps={self.correction_steps}: '
+                       'expected >= 1')
+    if self.perturbation.probability > 0 and (
+        self.perturbation.drift_steps > lo):
+      raise ValueError(f'data.perturbation.drift_steps='
+                       f'{self.perturbation.drift_steps} must be <= '
+                       f'data.frame_range[0]={lo} (the drift starts on the '
+                       'log that many frames before the drawn frame)')
+    if self.aggregation.frames:
+      if self.aggregation.frames > self.frames_per_scenario:
+        raise ValueError(f'data.aggregation.frames={self.aggregation.frames}'
+                         ' must be <= data.frames_per_scenario='
+                         f'{self.frames_per_scenario}')
+      if self.aggregation.rollout_steps > lo:
+        raise ValueError(f'data.aggregation.rollout_steps='
+                         f'{self.aggregation.rollout_steps} must be <= '
+                         f'data.frame_range[0]={lo}')
 
 
 @struct.dataclass
@@ -108,6 +192,7 @@ class Samples:
     mask: `[B, F, H]` bool, False where the target does not exist.
     frames: `[B, F]` int32, the frame each sample was drawn at.
     perturbed: `[B, F]` bool.
+    aggregated: `[B, F]` bool, a state the policy reached.
   """
 
   observation: Observation
@@ -115,6 +200,17 @@ class Samples:
   mask: jax.Array
   frames: jax.Array
   perturbed: jax.Array
+  aggregated: jax.Array
+
+
+# A policy of the aggregation: `policy(observation, rng) -> raw DeltaLocal
+# step [3]` for one unbatched observation (the trained planner's weights
+# closed over).
+Policy = Callable[[Observation, jax.Array], jax.Array]
+
+# The ego drives, the other objects replay their log and enter as the log
+# has them (what `log_replay_state` shows at every frame).
+_DRIVE_SIM = SimConfig(agents='log', allow_new_objects=True)
 
 
 def log_replay_state(scenario: TrainingScenario, timestep) -> SimulatorState:
@@ -153,60 +249,115 @@ def _frame(traj: datatypes.Trajectory, t) -> datatypes.Trajectory:
   return jax.tree.map(lambda a: a[..., t], traj)
 
 
-def _with_ego(state: SimulatorState, sdc, ego: datatypes.Trajectory
-              ) -> SimulatorState:
-  """`state` with the SDC's current frame replaced by `ego` (scalars)."""
-  t = state.timestep
-  sim = jax.tree.map(lambda a, v: a.at[sdc, t].set(v.astype(a.dtype)),
-                     state.sim_trajectory, ego)
-  return state.replace(sim_trajectory=sim)
+def _ego(state: SimulatorState) -> datatypes.Trajectory:
+  """The SDC's current state (scalar fields; unbatched state)."""
+  return _frame(_sdc_frames(state.sim_trajectory, state.sdc_index),
+                state.timestep)
 
 
-def _correction(ego, target, space: actions_lib.ActionSpace,
-                dynamics: DeltaLocal):
-  """The expert's way back: the step toward `target`, clipped to the
-  action ranges (`[3]` raw)."""
-  step = dynamics.inverse(ego, target).data
+def _clip(step, space: actions_lib.ActionSpace):
   return jnp.clip(step, jnp.asarray(space.low), jnp.asarray(space.high))
 
 
-def _perturbed_sample(scenario: TrainingScenario, t0, rng,
-                      config: SampleConfig):
-  """(state at t0 + k, raw first target [3], k) after a perturbation and k
-  correction steps (unbatched scenario)."""
+def correction_step(ego: datatypes.Trajectory, log_sdc: datatypes.Trajectory,
+                    t, space: actions_lib.ActionSpace, correction_steps: int
+                    ) -> jax.Array:
+  """The expert's step `[3]` (raw DeltaLocal) from `ego` (scalar fields) at
+  frame t back toward the SDC's log (`log_sdc`, fields `[T]`).
+
+  The ego's offset from the logged pose at t, in that pose's frame
+  (longitudinal, lateral, yaw), shrinks by 1 / `correction_steps`: the
+  target is the logged pose at t + 1 carrying the rest of the offset. On
+  the log the step is the log's own. Clipped to the action ranges.
+  """
+  last = log_sdc.x.shape[-1] - 1
+  here = _frame(log_sdc, jnp.minimum(t, last))
+  there = _frame(log_sdc, jnp.minimum(t + 1, last))
+  keep = 1.0 - 1.0 / correction_steps
+  offset = jnp.stack([ego.x - here.x, ego.y - here.y])
+  c, s = jnp.cos(here.yaw), jnp.sin(here.yaw)
+  lon, lat = c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]
+  dyaw = datatypes.wrap_yaw(ego.yaw - here.yaw)
+  c, s = jnp.cos(there.yaw), jnp.sin(there.yaw)
+  target = there.replace(
+      x=there.x + keep * (c * lon - s * lat),
+      y=there.y + keep * (s * lon + c * lat),
+      yaw=datatypes.wrap_yaw(there.yaw + keep * dyaw))
+  return _clip(DeltaLocal().inverse(ego, target).data, space)
+
+
+def correction_targets(ego: datatypes.Trajectory,
+                       log_sdc: datatypes.Trajectory, t,
+                       space: actions_lib.ActionSpace,
+                       correction_steps: int) -> jax.Array:
+  """`[H, 3]` raw: H chained `correction_step`s from `ego` at frame t (each
+  from the pose the previous one reaches under DeltaLocal)."""
+
+  def one(ego, k):
+    step = correction_step(ego, log_sdc, t + k, space, correction_steps)
+    moved = DeltaLocal().forward(
+        dynamics_base.Action(data=step, valid=jnp.ones((1,), bool)), ego)
+    return moved, step
+
+  _, steps = jax.lax.scan(one, ego, jnp.arange(space.horizon))
+  return steps
+
+
+def _drive(state: SimulatorState, num_steps: int, action_fn) -> SimulatorState:
+  """`num_steps` simulator steps (`env.step`; the ego by DeltaLocal under
+  `action_fn(state, i) -> raw step [3]`, the rest by the log)."""
+
+  def body(i, state):
+    action = dynamics_base.Action.create(action_fn(state, i))
+    return env.step(state, action, _DRIVE_SIM)
+
+  return jax.lax.fori_loop(0, num_steps, body, state)
+
+
+def _log_valid_since(scenario: TrainingScenario, t0, num_steps: int):
+  """[] bool: the SDC's log is valid at every frame t0 - num_steps .. t0."""
+  sdc = jnp.argmax(scenario.object_metadata.is_sdc)
+  window = jax.lax.dynamic_slice_in_dim(scenario.log_trajectory.valid[sdc],
+                                        t0 - num_steps, num_steps + 1)
+  return jnp.all(window)
+
+
+def _perturbed_state(scenario: TrainingScenario, t0, rng,
+                     config: SampleConfig) -> SimulatorState:
+  """The state at t0 + k after the biased drift into t0 and k correction
+  steps (unbatched scenario)."""
   p = config.perturbation
   space = config.action_space
-  dynamics = DeltaLocal()
   sdc = jnp.argmax(scenario.object_metadata.is_sdc)
   log_sdc = _sdc_frames(scenario.log_trajectory, sdc)
   k_lat, k_lon, k_yaw, k_speed, k_steps = jax.random.split(rng, 5)
   u = lambda key, bound: jax.random.uniform(key, (), jnp.float32, -bound,
                                             bound)
-  start = _frame(log_sdc, t0)
-  c, s = jnp.cos(start.yaw), jnp.sin(start.yaw)
-  lon, lat = u(k_lon, p.max_longitudinal), u(k_lat, p.max_lateral)
-  scale = 1.0 + u(k_speed, p.max_speed_scale)
-  ego = start.replace(x=start.x + c * lon - s * lat,
-                      y=start.y + s * lon + c * lat,
-                      yaw=datatypes.wrap_yaw(start.yaw + u(k_yaw, p.max_yaw)),
-                      vel_x=start.vel_x * scale, vel_y=start.vel_y * scale)
+  m = p.drift_steps
+  bias = jnp.stack([u(k_lon, p.max_longitudinal), u(k_lat, p.max_lateral),
+                    u(k_yaw, p.max_yaw)]) / m
+  scale = jnp.stack([1.0 + u(k_speed, p.max_speed_scale), 1.0, 1.0])
+  logged, _ = actions_lib.expert_action_targets(
+      scenario.log_trajectory, sdc, t0 - m, m)  # [m, 3]
+
+  def drift(state, i):
+    del state
+    return _clip(logged[i] * scale + bias, space)
+
+  state = _drive(log_replay_state(scenario, t0 - m), m, drift)
   last = config.frame_range[1]
   steps = jax.random.randint(k_steps, (), 0, p.max_correction_steps + 1)
   steps = jnp.minimum(steps, last - t0)
 
-  def correct(i, ego):
-    t = t0 + i
-    step = _correction(ego, _frame(log_sdc, t + 1), space, dynamics)
-    action = dynamics_base.Action(data=step, valid=jnp.ones((1,), bool))
-    moved = dynamics.forward(action, ego)
+  def correct(i, state):
+    step = correction_step(_ego(state), log_sdc, state.timestep, space,
+                           config.correction_steps)
+    moved = env.step(state, dynamics_base.Action.create(step), _DRIVE_SIM)
+    # Past `steps` the state stays where the correction left it.
     return jax.tree.map(lambda new, old: jnp.where(i < steps, new, old),
-                        moved, ego)
+                        moved, state)
 
-  ego = jax.lax.fori_loop(0, p.max_correction_steps, correct, ego)
-  t = t0 + steps
-  first = _correction(ego, _frame(log_sdc, t + 1), space, dynamics)
-  state = _with_ego(log_replay_state(scenario, t), sdc, ego)
-  return state, first, t
+  return jax.lax.fori_loop(0, p.max_correction_steps, correct, state)
 
 
 def _draw_frames(scenario: TrainingScenario, rng, config: SampleConfig):
@@ -226,36 +377,85 @@ def _draw_frames(scenario: TrainingScenario, rng, config: SampleConfig):
                                 shape=(config.frames_per_scenario,))
 
 
+def _labelled(scenario: TrainingScenario, state: SimulatorState, t, off_log,
+              config: SampleConfig):
+  """(observation, normalised targets [H, 3], mask [H]) of `state` at t:
+  the log's steps on the log, the expert's correction where `off_log`."""
+  space = config.action_space
+  sdc = jnp.argmax(scenario.object_metadata.is_sdc)
+  targets, mask = actions_lib.expert_action_targets(
+      scenario.log_trajectory, sdc, t, space.horizon)
+  corrected = correction_targets(
+      _ego(state), _sdc_frames(scenario.log_trajectory, sdc), t, space,
+      config.correction_steps)
+  targets = jnp.where(off_log & mask[:, None], corrected, targets)
+  observation = tokenize.tokenize(state, scenario.static, config.tokenizer)
+  normalized = actions_lib.normalize(targets, space, clip=True)
+  return observation, normalized, mask
+
+
 def _one_sample(scenario: TrainingScenario, t, rng, config: SampleConfig):
-  """(observation, normalised targets [H, 3], mask [H], frame, perturbed)."""
+  """(observation, normalised targets [H, 3], mask [H], frame, perturbed,
+  aggregated)."""
   space = config.action_space
   sdc = jnp.argmax(scenario.object_metadata.is_sdc)
   k_on, k_pert = jax.random.split(rng)
   log_state = log_replay_state(scenario, t)
-  if config.perturbation.probability > 0:
-    perturbed = (jax.random.uniform(k_on) <
-                 config.perturbation.probability)
-    p_state, p_first, p_t = _perturbed_sample(scenario, t, k_pert, config)
-    state = jax.tree.map(lambda a, b: jnp.where(perturbed, a, b), p_state,
-                         log_state)
-    t = jnp.where(perturbed, p_t, t)
-    state = state.replace(timestep=t)
-  else:
-    state, perturbed = log_state, jnp.bool_(False)
-  targets, mask = actions_lib.expert_action_targets(
-      scenario.log_trajectory, sdc, t, space.horizon)
-  if config.perturbation.probability > 0:
-    targets = targets.at[0].set(jnp.where(perturbed, p_first, targets[0]))
-  observation = tokenize.tokenize(state, scenario.static, config.tokenizer)
-  normalized = actions_lib.normalize(targets, space, clip=True)
-  return observation, normalized, mask, t, perturbed
+  if config.perturbation.probability == 0:
+    # Today's log-replay sample, key for key.
+    targets, mask = actions_lib.expert_action_targets(
+        scenario.log_trajectory, sdc, t, space.horizon)
+    observation = tokenize.tokenize(log_state, scenario.static,
+                                    config.tokenizer)
+    normalized = actions_lib.normalize(targets, space, clip=True)
+    return (observation, normalized, mask, t, jnp.bool_(False),
+            jnp.bool_(False))
+  perturbed = (jax.random.uniform(k_on) < config.perturbation.probability)
+  perturbed = perturbed & _log_valid_since(scenario, t,
+                                           config.perturbation.drift_steps)
+  p_state = _perturbed_state(scenario, t, k_pert, config)
+  state = jax.tree.map(lambda a, b: jnp.where(perturbed, a, b), p_state,
+                       log_state)
+  t = state.timestep
+  observation, normalized, mask = _labelled(scenario, state, t, perturbed,
+                                            config)
+  return observation, normalized, mask, t, perturbed, jnp.bool_(False)
+
+
+def _aggregated_sample(scenario: TrainingScenario, t, rng, policy: Policy,
+                       config: SampleConfig):
+  """`_one_sample`'s outputs for the state `policy` reaches at t after
+  `aggregation.rollout_steps` steps from the log (the log's state where
+  the SDC's log has a gap in those frames)."""
+  m = config.aggregation.rollout_steps
+  keys = jax.random.split(rng, m)
+
+  def act(state, i):
+    observation = tokenize.tokenize(state, scenario.static, config.tokenizer)
+    return policy(observation, keys[i])
+
+  rolled = _drive(log_replay_state(scenario, t - m), m, act)
+  ok = _log_valid_since(scenario, t, m)
+  state = jax.tree.map(lambda a, b: jnp.where(ok, a, b), rolled,
+                       log_replay_state(scenario, t))
+  observation, normalized, mask = _labelled(scenario, state, t, ok, config)
+  return observation, normalized, mask, t, jnp.bool_(False), ok
 
 
 def make_samples(scenarios: TrainingScenario, rng: jax.Array,
-                 config: SampleConfig) -> Samples:
-  """F samples from each of `scenarios [B]` (jittable; `config` static)."""
+                 config: SampleConfig, policy: Policy | None = None
+                 ) -> Samples:
+  """F samples from each of `scenarios [B]` (jittable; `config` static).
+
+  `policy` drives the aggregated frames (needed when
+  `config.aggregation.frames > 0`).
+  """
   batch = scenarios.batch_shape
   chex.assert_rank(scenarios.object_metadata.is_sdc, 2)
+  num_aggregated = config.aggregation.frames
+  if num_aggregated and policy is None:
+    raise ValueError('make_samples: data.aggregation.frames='
+                     f'{num_aggregated} needs the policy that drives them')
   keys = jax.random.split(rng, batch[0])
 
   def per_scenario(scenario, key):
@@ -263,12 +463,22 @@ def make_samples(scenarios: TrainingScenario, rng: jax.Array,
     frames = _draw_frames(scenario, k_frames, config)
     sample_keys = jax.random.split(k_samples, config.frames_per_scenario)
     one = lambda t, key: _one_sample(scenario, t, key, config)
-    return jax.vmap(one)(frames, sample_keys)
+    if not num_aggregated:
+      return jax.vmap(one)(frames, sample_keys)
+    rolled = lambda t, key: _aggregated_sample(scenario, t, key, policy,
+                                               config)
+    first = jax.vmap(rolled)(frames[:num_aggregated],
+                             sample_keys[:num_aggregated])
+    if num_aggregated == config.frames_per_scenario:
+      return first
+    rest = jax.vmap(one)(frames[num_aggregated:],
+                         sample_keys[num_aggregated:])
+    return jax.tree.map(lambda a, b: jnp.concatenate([a, b], 0), first, rest)
 
-  observation, targets, mask, frames, perturbed = jax.vmap(per_scenario)(
-      scenarios, keys)
+  observation, targets, mask, frames, perturbed, aggregated = jax.vmap(
+      per_scenario)(scenarios, keys)
   f, h = config.frames_per_scenario, config.action_space.horizon
   chex.assert_shape(targets, (*batch, f, h, actions_lib.ACTION_DIM))
   chex.assert_shape(mask, (*batch, f, h))
   return Samples(observation=observation, targets=targets, mask=mask,
-                 frames=frames, perturbed=perturbed)
+                 frames=frames, perturbed=perturbed, aggregated=aggregated)

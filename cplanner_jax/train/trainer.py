@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import pathlib
 import time
 from typing import Any
@@ -46,6 +47,7 @@ from cplanner_jax.models import example_observation, make_planner
 from cplanner_jax.planning import policy as policy_lib
 from cplanner_jax.sim.config import sim_config_from
 from cplanner_jax.planning import checkpoint as ckpt
+from cplanner_jax.scenarios import generate as generate_lib
 from cplanner_jax.train import dataset as dataset_lib
 from cplanner_jax.train import loader as loader_lib
 from cplanner_jax.train import losses
@@ -98,14 +100,86 @@ def make_optimizer(config: ml_collections.ConfigDict,
 
 def sample_config(config: ml_collections.ConfigDict
                   ) -> samples_lib.SampleConfig:
+  """The samples of `config.data`. Fields an older config.json lacks
+  (`aggregation`, `correction_steps`, `perturbation.drift_steps`) take the
+  dataclasses' defaults: aggregation off, and with perturbation off (those
+  configs' `probability` 0) the samples are the log replay's, key for key."""
   data = config.data
+  aggregation = data.get('aggregation')
   return samples_lib.SampleConfig(
       frames_per_scenario=int(data.frames_per_scenario),
       frame_range=tuple(int(f) for f in data.frame_range),
       tokenizer=tokenize.TokenizerConfig.from_config(config.tokenizer),
       action_space=actions_lib.ActionSpace.from_config(config.planner.action),
       perturbation=samples_lib.PerturbationConfig(
-          **config.data.perturbation.to_dict()))
+          **data.perturbation.to_dict()),
+      aggregation=samples_lib.AggregationConfig(
+          **({} if aggregation is None else aggregation.to_dict())),
+      correction_steps=int(data.get('correction_steps',
+                                    samples_lib.SampleConfig.correction_steps)))
+
+
+def _split_files(spec: str) -> set[str]:
+  try:
+    return {os.path.realpath(p) for p in reader.expand_spec(spec)}
+  except FileNotFoundError:
+    return set()
+
+
+def _generator_stream(spec: str) -> tuple | None:
+  """(suite version, split, seed) of a generated split (its manifest beside
+  the shards), or None (real WOMD, or not generated yet). Scenario i of a
+  generated split depends on these and i alone, so two splits of one stream
+  share their first scenarios."""
+  manifest = pathlib.Path(spec).parent / generate_lib.MANIFEST
+  if not manifest.is_file():
+    return None
+  try:
+    m = json.loads(manifest.read_text())
+    return (m['version'], m['split'], int(m['seed']))
+  except (ValueError, KeyError, TypeError) as error:
+    raise ValueError(f'{manifest}: not a generator manifest ({error})'
+                     ) from None
+
+
+def same_split(a: str, b: str) -> str | None:
+  """Why reader specs `a` and `b` hold the same scenarios, or None: the same
+  spec, a shared file, or the same generator stream."""
+  if os.path.normpath(os.path.abspath(a)) == os.path.normpath(
+      os.path.abspath(b)):
+    return 'the same path'
+  shared = _split_files(a) & _split_files(b)
+  if shared:
+    return f'{len(shared)} shared files (e.g. {sorted(shared)[0]})'
+  stream_a, stream_b = _generator_stream(a), _generator_stream(b)
+  if stream_a is not None and stream_a == stream_b:
+    version, split, seed = stream_a
+    return (f'the same generated stream (suite {version}, split {split!r}, '
+            f'seed {seed}: the same scenarios by index)')
+  return None
+
+
+def check_selection(config: ml_collections.ConfigDict) -> None:
+  """Raises ValueError unless the split that selects checkpoints
+  (`validation.path`) and the training split (`data.train_path`) both
+  differ from every split the tables report (`validation.reported_paths`;
+  a config without it, written before it existed, is not checked)."""
+  reported = config.validation.get('reported_paths') or ()
+  used = (('config.validation.path', str(config.validation.path)),
+          ('config.data.train_path', str(config.data.train_path)))
+  for name, spec in used:
+    if name == 'config.validation.path' and not (
+        config.validation.num_scenarios):
+      continue
+    for other in reported:
+      why = same_split(spec, str(other))
+      if why:
+        raise ValueError(
+            f'{name}={spec!r} and the reported split {other!r} (config.'
+            f'validation.reported_paths) are {why}: a split the tables '
+            'report must not train or select checkpoints; generate a '
+            'selection split with another --seed (configs/demo.py\'s '
+            'docstring has the command)')
 
 
 def check_config(config: ml_collections.ConfigDict) -> None:
@@ -119,6 +193,7 @@ def check_config(config: ml_collections.ConfigDict) -> None:
                      f'{BEST_METRICS}')
   if config.validation.best_mode not in ('min', 'max'):
     raise ValueError("config.validation.best_mode: expected 'min' or 'max'")
+  check_selection(config)
   num_devices = jax.device_count()
   if config.batch_size % num_devices:
     raise ValueError(f'config.batch_size={config.batch_size} must be a '
@@ -215,12 +290,25 @@ class Trainer:
     optimizer = self.optimizer
     decay = float(self.config.ema_decay)
     teacher_planner = None if self.teacher is None else self.teacher[0]
+    drive = None
+    if sample_cfg.aggregation.frames:
+      drive = policy_lib.make_policy(planner, gen, self.policy_config())
 
     def step(state: TrainState, batch: dataset_lib.TrainingScenario,
              teacher_params):
       key = jax.random.fold_in(state.rng, state.step)
       k_samples, k_loss = jax.random.split(key)
-      samples = samples_lib.make_samples(batch, k_samples, sample_cfg)
+      policy = None
+      if drive is not None:
+        # The aggregated states are those the policy being trained reaches
+        # now (no gradient flows through the rollout).
+        weights = jax.lax.stop_gradient(
+            state.ema_params if sample_cfg.aggregation.params == 'ema'
+            else state.params)
+        policy = lambda observation, rng: drive(weights, observation,
+                                                rng).data
+      samples = samples_lib.make_samples(batch, k_samples, sample_cfg,
+                                         policy)
       teacher = (None if teacher_planner is None else
                  (teacher_planner, teacher_params))
 
@@ -284,15 +372,18 @@ class Trainer:
     statics = tokenize.build_static_batch(batch, self.tokenizer)
     return batch, statics
 
+  def policy_config(self) -> policy_lib.PolicyConfig:
+    """How validation (and aggregation) sample the planner in closed loop."""
+    return policy_lib.PolicyConfig(
+        steps=int(self.config.policy.steps),
+        num_candidates=int(self.config.policy.num_candidates))
+
   def make_validation(self):
     """`fn(ema_params) -> summary` (evaluator's summary dict)."""
     cfg = self.config.validation
     sim_config = sim_config_from(cfg.sim.to_dict())
-    policy = policy_lib.make_policy(
-        self.planner, self.generative,
-        policy_lib.PolicyConfig(steps=int(self.config.policy.steps),
-                                num_candidates=int(
-                                    self.config.policy.num_candidates)))
+    policy = policy_lib.make_policy(self.planner, self.generative,
+                                    self.policy_config())
     thresholds = tuple(cfg.metrics.arrival_thresholds)
     run = evaluate_lib.make_batch_rollout(
         sim_config, policy, cfg.metrics.exact_offroad, thresholds,

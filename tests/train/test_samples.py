@@ -1,0 +1,250 @@
+"""Training samples off the log: perturbed and aggregated states are ones
+the ego's dynamics reach, their labels return to the log without a jump,
+and with both off the samples are today's log replay."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from cplanner_jax import tokenize
+from cplanner_jax.data import datatypes
+from cplanner_jax.models import actions as actions_lib
+from cplanner_jax.scenarios import generate
+from cplanner_jax.sim.dynamics import DeltaLocal
+from cplanner_jax.train import dataset as dataset_lib
+from cplanner_jax.train import samples as samples_lib
+
+SPACE = actions_lib.ActionSpace()
+# Float slack of a DeltaLocal step recovered from float32 poses.
+STEP_ATOL = 1e-4
+
+
+@pytest.fixture(scope='module')
+def batch():
+  """Two generated training scenarios (suite bytes are fixed), stacked."""
+  config = generate.load_config()
+  tokenizer = tokenize.TokenizerConfig()
+  scenarios = [generate.generate_one(family, 'train', 0, i, config)[0]
+               for i, family in enumerate(('cruise', 'lead_brake'))]
+  stored = [dataset_lib.training_scenario(s, tokenizer) for s in scenarios]
+  return jax.tree.map(lambda *a: np.stack(a), *stored)
+
+
+def _scenario(batch, b):
+  return jax.tree.map(lambda a: a[b], batch)
+
+
+def _sdc_log(scenario):
+  sdc = int(np.argmax(np.asarray(scenario.object_metadata.is_sdc)))
+  return jax.tree.map(lambda a: np.asarray(a)[sdc],
+                      scenario.log_trajectory), sdc
+
+
+def _offset(ego, log_sdc, t):
+  """(longitudinal, lateral, yaw) of `ego` from the log at t, log frame."""
+  c, s = np.cos(log_sdc.yaw[t]), np.sin(log_sdc.yaw[t])
+  dx, dy = ego.x - log_sdc.x[t], ego.y - log_sdc.y[t]
+  dyaw = float(datatypes.wrap_yaw(ego.yaw - log_sdc.yaw[t]))
+  return np.array([c * dx + s * dy, -s * dx + c * dy, dyaw])
+
+
+def _steps_of(trajectory, first, last):
+  """Raw DeltaLocal steps `[last - first, 3]` between consecutive frames
+  of one object's `trajectory` (fields `[T]`)."""
+  frames = lambda a, b: jax.tree.map(lambda x: np.asarray(x)[a:b],
+                                     trajectory)
+  return np.asarray(DeltaLocal().inverse(frames(first, last),
+                                         frames(first + 1, last + 1)).data)
+
+
+def _within_ranges(steps, space=SPACE):
+  low, high = np.asarray(space.low), np.asarray(space.high)
+  return np.all(steps >= low - STEP_ATOL) and np.all(steps <= high +
+                                                      STEP_ATOL)
+
+
+def test_with_both_off_the_samples_are_todays(batch):
+  """The values the log-replay sampler gave before perturbation and
+  aggregation existed (suite 2.2.0, key 3, 3 frames each)."""
+  config = samples_lib.SampleConfig(frames_per_scenario=3)
+  samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
+      batch, jax.random.PRNGKey(3), config)
+  np.testing.assert_array_equal(samples.frames, [[50, 49, 47], [58, 43, 66]])
+  np.testing.assert_allclose(
+      np.asarray(samples.targets).sum(axis=(-1, -2)),
+      [[-0.669276773929596, -0.669347882270813, -0.6695611476898193],
+       [-0.694075345993042, -0.5957619547843933, -0.7280924916267395]],
+      rtol=1e-6)
+  np.testing.assert_allclose(np.abs(samples.observation.tokens).sum(),
+                             563.477783203125, rtol=1e-6)
+  np.testing.assert_allclose(np.abs(samples.observation.route).sum(),
+                             36.55015563964844, rtol=1e-6)
+  assert not np.any(samples.perturbed) and not np.any(samples.aggregated)
+
+
+def _perturbed_states(batch, config, count=8):
+  """(scenario index, frame drawn, state) of `count` perturbations."""
+  out = []
+  fn = jax.jit(samples_lib._perturbed_state, static_argnums=3)
+  for b in range(2):
+    scenario = _scenario(batch, b)
+    for k in range(count // 2):
+      t0 = 20 + 9 * k
+      state = fn(scenario, jnp.int32(t0), jax.random.PRNGKey(10 * b + k),
+                 config)
+      out.append((b, t0, state))
+  return out
+
+
+def test_perturbed_poses_are_reached_by_the_egos_dynamics(batch):
+  config = samples_lib.SampleConfig(
+      perturbation=samples_lib.PerturbationConfig(probability=1.0))
+  m = config.perturbation.drift_steps
+  moved = 0
+  for b, t0, state in _perturbed_states(batch, config):
+    log_sdc, sdc = _sdc_log(_scenario(batch, b))
+    t = int(state.timestep)
+    assert t0 <= t <= t0 + config.perturbation.max_correction_steps
+    ego_track = jax.tree.map(lambda a: np.asarray(a)[sdc],
+                             state.sim_trajectory)
+    # Every step from the log's pose m frames before t0 to the sample is a
+    # DeltaLocal step inside the action ranges: no teleport.
+    np.testing.assert_allclose(
+        [ego_track.x[t0 - m], ego_track.y[t0 - m]],
+        [log_sdc.x[t0 - m], log_sdc.y[t0 - m]], atol=1e-4)
+    steps = _steps_of(ego_track, t0 - m, t)
+    assert _within_ranges(steps), steps
+    # Its velocity is the displacement of its last step, as in closed loop.
+    last = steps[-1]
+    speed = np.hypot(ego_track.vel_x[t], ego_track.vel_y[t])
+    np.testing.assert_allclose(speed, np.hypot(last[0], last[1]) / 0.1,
+                               rtol=1e-3, atol=1e-3)
+    offset = _offset(jax.tree.map(lambda a: a[t], ego_track), log_sdc, t)
+    moved += np.hypot(offset[0], offset[1]) > 0.05
+  assert moved >= 6  # the drift does leave the log
+
+
+def test_correction_labels_return_to_the_log_smoothly(batch):
+  """Chained labels from perturbed poses: every step within the action
+  ranges, the offset from the log never grows, its first step removes about
+  1 / correction_steps of it (no jump), and within 4 x correction_steps
+  steps it is below 5 % of where it started."""
+  base = samples_lib.SampleConfig(
+      perturbation=samples_lib.PerturbationConfig(probability=1.0,
+                                                  max_correction_steps=0))
+  r = base.correction_steps
+  horizon = 4 * r
+  space = dataclasses.replace(SPACE, horizon=horizon)
+  label = jax.jit(samples_lib.correction_targets, static_argnums=(3, 4))
+  checked = 0
+  for b, t0, state in _perturbed_states(batch, base):
+    scenario = _scenario(batch, b)
+    log_sdc, sdc = _sdc_log(scenario)
+    if t0 + horizon + 1 >= log_sdc.x.shape[0] or not log_sdc.valid[
+        t0:t0 + horizon + 1].all():
+      continue
+    ego = jax.tree.map(lambda a: a[sdc, t0], state.sim_trajectory)
+    steps = np.asarray(label(ego, _sdc_log_jnp(scenario), t0, space, r))
+    assert _within_ranges(steps), steps
+    offsets = [_offset(ego, log_sdc, t0)]
+    for k in range(horizon):
+      ego = DeltaLocal().forward(
+          samples_lib.dynamics_base.Action.create(steps[k]), ego)
+      offsets.append(_offset(ego, log_sdc, t0 + k + 1))
+    size = np.array([np.hypot(o[0], o[1]) + 5.0 * abs(o[2])
+                     for o in offsets])
+    assert size[0] > 0.05
+    assert np.all(np.diff(size) <= 1e-3), size
+    assert size[1] >= (1.0 - 1.5 / r) * size[0], size[:3]
+    assert size[-1] <= 0.05 * size[0] + 1e-3, size
+    checked += 1
+  assert checked >= 4
+
+
+def _sdc_log_jnp(scenario):
+  sdc = jnp.argmax(scenario.object_metadata.is_sdc)
+  return jax.tree.map(lambda a: jnp.asarray(a)[sdc], scenario.log_trajectory)
+
+
+def test_perturbed_samples_are_labelled_with_the_correction(batch):
+  config = samples_lib.SampleConfig(
+      frames_per_scenario=4,
+      perturbation=samples_lib.PerturbationConfig(probability=1.0))
+  samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
+      batch, jax.random.PRNGKey(0), config)
+  assert np.all(samples.perturbed)
+  log_cfg = samples_lib.SampleConfig(frames_per_scenario=4)
+  plain = jax.jit(samples_lib.make_samples, static_argnums=2)(
+      batch, jax.random.PRNGKey(0), log_cfg)
+  # Off the log the labels differ from the log's steps.
+  assert np.abs(np.asarray(samples.targets) -
+                np.asarray(plain.targets)).max() > 0.01
+
+
+def test_aggregated_states_are_the_policys_and_labelled_back(batch):
+  """A policy that drifts left at a constant step: the sample is the state
+  its own steps reached from the log, labelled with the expert's
+  correction from there."""
+  drift = jnp.array([1.0, 0.2, 0.03])
+  seen = []
+
+  def policy(observation, rng):
+    del rng
+    # It reads its observation (the rollout tokenizes in the graph).
+    seen.append(observation.tokens.shape)
+    return drift + 0.0 * observation.tokens.sum()
+
+  config = samples_lib.SampleConfig(
+      frames_per_scenario=3,
+      aggregation=samples_lib.AggregationConfig(frames=2, rollout_steps=4))
+  samples = jax.jit(samples_lib.make_samples, static_argnums=(2, 3))(
+      batch, jax.random.PRNGKey(5), config, policy)
+  assert seen
+  np.testing.assert_array_equal(samples.aggregated[:, :2], True)
+  np.testing.assert_array_equal(samples.aggregated[:, 2], False)
+  m = config.aggregation.rollout_steps
+  for b in range(2):
+    scenario = _scenario(batch, b)
+    log_sdc, sdc = _sdc_log(scenario)
+    for f in range(2):
+      t = int(samples.frames[b, f])
+      ego = jax.tree.map(lambda a: jnp.asarray(a[t - m]), log_sdc)
+      for _ in range(m):
+        ego = DeltaLocal().forward(
+            samples_lib.dynamics_base.Action.create(drift), ego)
+      expected = samples_lib.correction_targets(
+          ego, _sdc_log_jnp(scenario), t, SPACE, config.correction_steps)
+      np.testing.assert_allclose(
+          samples.targets[b, f],
+          actions_lib.normalize(expected, SPACE, clip=True), atol=1e-4)
+      # The policy's drift left the log: the label steers back (right).
+      assert float(expected[0, 1]) < float(
+          actions_lib.expert_action_targets(
+              scenario.log_trajectory, sdc, t, 1)[0][0, 1])
+
+
+def test_aggregation_needs_a_policy(batch):
+  config = samples_lib.SampleConfig(
+      frames_per_scenario=2,
+      aggregation=samples_lib.AggregationConfig(frames=1))
+  with pytest.raises(ValueError, match='aggregation.frames'):
+    samples_lib.make_samples(batch, jax.random.PRNGKey(0), config)
+
+
+@pytest.mark.parametrize('changes, field', [
+    (dict(perturbation=samples_lib.PerturbationConfig(probability=0.5,
+                                                      drift_steps=11)),
+     'drift_steps'),
+    (dict(aggregation=samples_lib.AggregationConfig(frames=3)),
+     'aggregation.frames'),
+    (dict(aggregation=samples_lib.AggregationConfig(frames=1,
+                                                    rollout_steps=12)),
+     'rollout_steps'),
+    (dict(correction_steps=0), 'correction_steps'),
+])
+def test_bad_sample_configs_name_the_field(changes, field):
+  with pytest.raises(ValueError, match=field):
+    samples_lib.SampleConfig(frames_per_scenario=2, **changes)
