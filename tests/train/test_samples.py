@@ -248,3 +248,25 @@ def test_aggregation_needs_a_policy(batch):
 def test_bad_sample_configs_name_the_field(changes, field):
   with pytest.raises(ValueError, match=field):
     samples_lib.SampleConfig(frames_per_scenario=2, **changes)
+
+
+@pytest.mark.slow
+def test_the_trainer_aggregates_with_its_own_policy(batch, tmp_path):
+  """The jitted step rolls the planner being trained out (EMA weights) for
+  the aggregated frames, and trains on them."""
+  from cplanner_jax import sharding  # pylint: disable=g-import-not-at-top
+  from cplanner_jax.train import trainer as trainer_lib  # pylint: disable=g-import-not-at-top
+  from tests.train import train_testlib  # pylint: disable=g-import-not-at-top
+  config = train_testlib.tiny_config(str(tmp_path / 'none*'),
+                                     str(tmp_path / 'tfds'))
+  config.batch_size = 2
+  config.validation.num_scenarios = 0
+  config.data.aggregation.frames = 1
+  config.data.aggregation.rollout_steps = 2
+  trainer = trainer_lib.Trainer(config, tmp_path / 'workdir')
+  assert trainer.samples.aggregation.frames == 1
+  state = sharding.replicate(trainer.init_state(), trainer.mesh)
+  batch = jax.tree.map(np.asarray, batch)
+  state, metrics = trainer.step_fn(state, trainer.global_batch(batch), None)
+  assert bool(metrics['finite'])
+  assert int(state.step) == 1
