@@ -1,22 +1,38 @@
 """The CPU demo: a small ConsistencyPlanner trained on the generated suite.
 
-    python -m cplanner_jax.data.generate --split train --num-scenarios 600 \
-        --seed 0 --out data_cache/suite/train --workers 2
+    python -m cplanner_jax.data.generate --split train --num-scenarios 4000 \
+        --seed 0 --out data_cache/suite/train_4000 --workers 2
     python -m cplanner_jax.data.generate --split validation \
-        --num-scenarios 100 --seed 0 --out data_cache/suite/validation \
+        --num-scenarios 200 --seed 100 --out data_cache/suite/selection \
         --workers 2
     python -m cplanner_jax.train --config configs/demo.py --workdir runs/demo
 
 The 'small' planner (2 encoder layers of width 64, 2 DiT blocks of width 64)
 with the paper's consistency loss and schedule, sized to train within 15
-minutes on 2 CPU cores. Its own budget: `num_train_steps` steps of
-`batch_size` scenarios x `data.frames_per_scenario` frames, OneCycleLR at a
-peak of 1e-3 (a short run needs a larger peak than the paper's 2e-4).
-`demo.get_config('mlp')` (or 'plant', 'diffusion') trains a baseline with
-the same data, steps and schedule: `--config=configs/demo.py:mlp`.
+minutes on 2 CPU cores (about 10, so that three training seeds fit in half
+an hour). Its own budget: `num_train_steps` steps of `batch_size` scenarios
+x `data.frames_per_scenario` frames from TRAIN_SCENARIOS generated training
+scenarios, half of the samples perturbed off the log with the expert's way
+back (`training.py`'s `data.perturbation`). Checkpoints are selected on the
+200-scenario selection split of validation seed 100 (`training.py`), never
+on the validation seed 0 that `make demo` and the reproduction table
+report. `demo.get_config('mlp')` (or 'plant', 'diffusion') trains a
+baseline with the same data, steps and schedule:
+`--config=configs/demo.py:mlp`. `configs/cpu.py` is the longer CPU budget
+of the reproduction table.
 """
 
 from cplanner_jax.configs import training
+
+# The training split of the docstring's commands (generated training seed
+# 0; about 10 minutes with 2 workers at 6-8 scenarios a second).
+TRAIN_SCENARIOS = 4000
+TRAIN_PATH = 'data_cache/suite/train_4000/train.tfrecord*'
+# Sized from a step of 64 x 4 samples, half perturbed, measured at 4.6 times
+# the former demo's step of 16 x 4 (one run, shared cores), which took 63 ms
+# on 2 idle cores: about 0.29 s a step, 350 s for the steps, plus about 4
+# minutes of dataset build, compilation and 4 validations of 200 scenarios.
+DEMO_STEPS = 1200
 
 
 def get_config(kind: str = 'consistency'):
@@ -24,13 +40,13 @@ def get_config(kind: str = 'consistency'):
   # The token budget keeps the 64 nearest valid tokens (the generated
   # suite's p95 is 42 valid tokens a step): a third of the encoder's cost.
   config.planner.encoder.max_tokens = 64
-  config.batch_size = 16
+  config.data.train_path = TRAIN_PATH
+  config.batch_size = 64
   config.data.frames_per_scenario = 4
-  config.num_train_steps = 1000
-  config.eval_every = 500
-  config.checkpoint_every = 250
+  config.num_train_steps = DEMO_STEPS
+  config.eval_every = DEMO_STEPS // 4
+  config.checkpoint_every = DEMO_STEPS // 8
   config.log_every = 50
   config.optimizer.learning_rate = 1e-3
   config.ema_decay = 0.995
-  config.validation.num_scenarios = 32
   return config

@@ -132,8 +132,11 @@ def test_in_graph_tokens_equal_the_tokenizer_at_the_same_frames(
   stored = [dataset_lib.from_features(source[i], builder.template)
             for i in range(2)]
   batch = jax.tree.map(lambda *a: np.stack(a), *stored)
+  # Log replay (perturbation off): tests/train/test_samples.py checks the
+  # states off the log.
   config = dataclasses_replace(trainer.sample_config(train_config),
-                               frames_per_scenario=3)
+                               frames_per_scenario=3,
+                               perturbation=samples_lib.PerturbationConfig())
   samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
       batch, jax.random.PRNGKey(1), config)
   scenarios = list(reader.read_scenarios(train_config.data.train_path))[:2]

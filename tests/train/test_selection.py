@@ -110,3 +110,22 @@ def test_committed_configs_keep_their_samples_and_selection(name):
   assert samples.perturbation.probability == 0.0
   assert samples.aggregation.frames == 0
   trainer_lib.check_selection(config)
+
+
+@pytest.mark.parametrize('kind', ['consistency', 'diffusion', 'mlp', 'plant'])
+def test_demo_and_cpu_budgets_share_the_recipes_data(kind):
+  """Both budgets: several thousand training scenarios, batches of at
+  least 64 scenarios, perturbed starts on, selection on the held-out
+  split; the CPU budget runs longer than the demo."""
+  from cplanner_jax.configs import cpu, demo  # pylint: disable=g-import-not-at-top
+  demo_config, cpu_config = demo.get_config(kind), cpu.get_config(kind)
+  for config in (demo_config, cpu_config):
+    assert config.planner.kind == kind
+    assert config.data.train_path == demo.TRAIN_PATH
+    assert demo.TRAIN_SCENARIOS >= 2000
+    assert config.batch_size >= 64
+    assert config.data.perturbation.probability > 0
+    assert config.validation.path == training.SELECTION_PATH
+    assert config.validation.num_scenarios >= 200
+    assert config.num_train_steps % config.eval_every == 0
+  assert cpu_config.num_train_steps > demo_config.num_train_steps
