@@ -11,12 +11,15 @@
      restarted with the same command goes on exactly where it was;
   3. runs `num_train_steps` jitted steps over a mesh of every device (the
      batch split over the 'data' axis, the state replicated): sample frames
-     and tokenize them in the graph, the planner's loss, Adam with the
-     one-cycle schedule and clipping, the EMA;
+     (log replay, perturbed starts, and states the policy itself reaches
+     with `data.aggregation`) and tokenize them in the graph, the planner's
+     loss, Adam with the one-cycle schedule and clipping, the EMA;
   4. every `eval_every` steps, drives the evaluator's jitted closed-loop
-     rollout (`evaluate.make_batch_rollout`) with the EMA parameters on a
-     fixed validation shard, logs OR, CR, PR and mAR, and keeps the best
-     checkpoint by `validation.best_metric`;
+     rollout (`evaluate.make_batch_rollout`) with the EMA parameters on the
+     fixed selection split `validation.path` (refused when it is one of
+     `validation.reported_paths`, the splits the tables report), logs OR,
+     CR, PR and mAR, and keeps the best checkpoint by
+     `validation.best_metric`;
   5. stops with a message naming the step at the first NaN or Inf loss.
 """
 
