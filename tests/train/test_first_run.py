@@ -17,10 +17,11 @@ def _fresh_clone_config():
   clone does not have, with a tiny `data.suite` to generate there."""
   config = train_testlib.tiny_config(training.suite_split_path('train'),
                                      'data_cache/tfds')
-  config.validation.path = training.suite_split_path('validation')
+  config.validation.path = training.SELECTION_PATH
   config.data.suite.train_scenarios = 4
   config.data.suite.validation_scenarios = 2
   config.data.suite.seed = 4
+  config.data.suite.validation_seed = 5
   config.data.suite.workers = 1
   config.num_train_steps = 2
   config.checkpoint_every = 2
@@ -35,16 +36,19 @@ def test_the_default_locations_are_generated_when_empty(tmp_path,
   trainer.ensure_data(config)
   out = capsys.readouterr().out
   assert ("train: config.data.train_path='data_cache/suite/train/train."
-          "tfrecord*' (the embedded suite's default location) matches no "
+          "tfrecord*' (in the embedded suite's directory) matches no "
           'file: generating that split there (config.data.suite.'
           'train_scenarios=4, config.data.suite.seed=4)') in out
+  assert ("config.data.suite.validation_scenarios=2, "
+          "config.data.suite.validation_seed=5)") in out
   assert 'generating 4 train scenarios into data_cache/suite/train' in out
   assert 'generating 2 validation scenarios into' in out
   version = generate.load_config().version
-  for split, size in (('train', 4), ('validation', 2)):
-    directory = tmp_path / 'data_cache' / 'suite' / split
-    assert generate._holds_split(directory, split, size, 4, version)
-    scenarios = reader.read_all(training.suite_split_path(split))
+  for split, name, size, seed in (('train', 'train', 4, 4),
+                                  ('validation', 'selection', 2, 5)):
+    directory = tmp_path / 'data_cache' / 'suite' / name
+    assert generate._holds_split(directory, split, size, seed, version)
+    scenarios = reader.read_all(training.suite_split_path(split, name))
     assert len(scenarios) == size
   # Present data is read as it is, never regenerated.
   stamps = reader.spec_stamps(training.suite_split_path('train'))
@@ -72,7 +76,7 @@ def test_another_missing_path_names_the_field_and_the_command(tmp_path):
   assert message.startswith(f"config.validation.path='{tmp_path}/val@3': ")
   assert '3 of 3 shards missing' in message
   assert ('python -m cplanner_jax.data.generate --split validation '
-          '--num-scenarios 2 --seed 4 --out DIR  (then set it to '
+          '--num-scenarios 2 --seed 5 --out DIR  (then set it to '
           "'DIR/validation.tfrecord*')") in message
 
 
