@@ -100,6 +100,7 @@ def test_the_reproduction_json_has_every_field(records, checkpoints,
                   'paper_consistency_1step')
   methods = config.methods
   methods.consistency_1step.checkpoint = checkpoints['consistency']
+  methods.consistency_1step.training_seeds = ()  # one run
   methods.consistency_1step.num_candidates = 4
   methods.paper_consistency_1step.checkpoint = str(tmp_path / 'absent')
   result = reproduce.run(config)

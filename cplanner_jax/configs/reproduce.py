@@ -13,16 +13,18 @@ Trains nothing: each learned method reads the training workdir in its
 `checkpoint`. A method whose checkpoint is absent gets a row marked 'not
 run' (the paper-size rows need an accelerator to train). The demo-size
 methods are trained with the same data, steps and schedule
-(`configs/demo.py`, 1,000 steps of 16 scenarios x 4 frames):
+(`configs/demo.py`), three training seeds each:
 
-    python -m cplanner_jax.train --config configs/demo.py --workdir runs/demo
-    python -m cplanner_jax.train --config configs/demo.py:mlp \
-        --workdir runs/demo_mlp           # and :plant, :diffusion
+    for s in 0 1 2; do
+      python -m cplanner_jax.train --config configs/demo.py:consistency \
+          --config.seed=$s --workdir runs/demo_consistency_seed$s
+    done                  # and :mlp, :plant, :diffusion (runs/demo_<kind>_seed$s)
 
 Everything else is `configs/evaluate.py`'s protocol (IDM agents, 80 steps).
 Outputs in `output_dir`: `<method>/seed_<s>/` (the evaluator's outputs; a
 killed run restarted with the same command continues from the rows there),
-`reproduce.json` and `reproduce.md`.
+`reproduce.json`, `reproduce.md` and `reproduction.json` (the schema of
+`docs/results/reproduction.json`, with its command, commit and machine).
 """
 
 import ml_collections
@@ -30,7 +32,10 @@ import ml_collections
 from cplanner_jax.configs import evaluate
 
 # The common budget of the demo-size rows (configs/demo.py).
-DEMO_BUDGET = 'small, 1,000 steps x 16 scenarios x 4 frames (2 CPU cores)'
+DEMO_BUDGET = ('small, configs/demo.py: 1,200 steps x 64 scenarios x 4 '
+               'frames of 4,000, half perturbed (2 CPU cores)')
+# Training runs per learned demo-size row (`--config.seed`).
+TRAINING_SEEDS = (0, 1, 2)
 PAPER_BUDGET = 'paper size, 20 epochs x 256 (accelerator)'
 
 
@@ -64,8 +69,7 @@ def get_config() -> ml_collections.ConfigDict:
   config.progress_bar = False
   # The rows of the table, in order (names of `methods`).
   config.table = ('expert', 'constant_velocity', 'plant', 'mlp_decoder',
-                  'diffusion_dpm10', 'consistency_1step',
-                  'consistency_1step_perturbed', 'paper_plant',
+                  'diffusion_dpm10', 'consistency_1step', 'paper_plant',
                   'paper_mlp_decoder', 'paper_diffusion_dpm10',
                   'paper_consistency_1step')
   config.methods = ml_collections.ConfigDict()
@@ -73,18 +77,19 @@ def get_config() -> ml_collections.ConfigDict:
   m.expert = _method('expert', size='reference', budget='the log')
   m.constant_velocity = _method('constant_velocity', size='reference',
                                 budget='none')
-  m.plant = _method('plant', 'runs/demo_plant', budget=DEMO_BUDGET)
-  m.mlp_decoder = _method('mlp_decoder', 'checkpoints/demo_mlp',
-                          budget=DEMO_BUDGET)
-  m.diffusion_dpm10 = _method('diffusion', 'runs/demo_diffusion', steps=10,
-                              budget=DEMO_BUDGET)
-  m.consistency_1step = _method('consistency', 'checkpoints/demo', steps=1,
-                                budget=DEMO_BUDGET)
-  # Ablation: the demo planner trained on perturbed starts with expert
-  # correction (--config.data.perturbation.probability=0.5).
-  m.consistency_1step_perturbed = _method(
-      'consistency', 'runs/demo_perturb', steps=1,
-      budget=DEMO_BUDGET + ', perturbed starts (p 0.5)')
+  # The demo-size rows: three training runs each, `configs/demo.py:<kind>`
+  # with `--config.seed=<training seed>` into runs/demo_<kind>_seed<s>
+  # (the docstring's loop); the row is the mean ± std over the runs.
+  demo = dict(budget=DEMO_BUDGET, training_seeds=TRAINING_SEEDS)
+  m.plant = _method('plant', 'runs/demo_plant_seed{training_seed}', **demo)
+  m.mlp_decoder = _method('mlp_decoder', 'runs/demo_mlp_seed{training_seed}',
+                          **demo)
+  m.diffusion_dpm10 = _method(
+      'diffusion', 'runs/demo_diffusion_seed{training_seed}', steps=10,
+      **demo)
+  m.consistency_1step = _method(
+      'consistency', 'runs/demo_consistency_seed{training_seed}', steps=1,
+      **demo)
   m.paper_plant = _method('plant', 'runs/plant', budget=PAPER_BUDGET,
                           size='paper')
   m.paper_mlp_decoder = _method('mlp_decoder', 'runs/mlp_decoder',
