@@ -19,6 +19,7 @@ encoding's batch axes b, and the encoding is broadcast (never recomputed).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import chex
@@ -84,7 +85,43 @@ class Planner(nn.Module):
   def encode(self, observation: Observation,
              deterministic: bool = True) -> SceneEncoding:
     """`Observation [...]` -> `SceneEncoding [...]` (with
-    `encoder.max_tokens`, over the nearest valid tokens only)."""
+    `encoder.max_tokens`, over the nearest valid tokens only).
+
+    Deterministic (inference) calls encode a large batch a few observations
+    at a time (`encode_group_size`): the same values, computed in a loop
+    whose working set stays in the CPU cache (`docs/performance.md`).
+    Training calls (dropout) encode the whole batch at once, as before.
+    """
+    batch_shape = observation.mask.shape[:-1]
+    batch = math.prod(batch_shape)
+    group = encode_group_size(self.encoder, self.tokenizer.num_tokens)
+    if not deterministic or batch <= group:
+      return self.encode_at_once(observation, deterministic)
+    flat = jax.tree.map(
+        lambda a: a.reshape((batch,) + a.shape[len(batch_shape):]),
+        observation)
+    looped = batch - batch % group
+    groups = jax.tree.map(
+        lambda a: a[:looped].reshape((-1, group) + a.shape[1:]), flat)
+    # Parameters are shared by every group (broadcast, not scanned over).
+    scan = nn.scan(
+        lambda module, carry, obs: (carry, module.encode_at_once(obs, True)),
+        variable_broadcast='params', split_rngs={'params': False})
+    _, encoding = scan(self, None, groups)
+    encoding = jax.tree.map(lambda a: a.reshape((looped,) + a.shape[2:]),
+                            encoding)
+    if looped < batch:  # the remainder, fewer than `group`, in one call
+      rest = self.encode_at_once(jax.tree.map(lambda a: a[looped:], flat), True)
+      encoding = jax.tree.map(lambda a, b: jnp.concatenate([a, b]),
+                              encoding, rest)
+    return jax.tree.map(
+        lambda a: a.reshape(batch_shape + a.shape[1:]), encoding)
+
+  def encode_at_once(self, observation: Observation,
+                  deterministic: bool) -> SceneEncoding:
+    """`encode` over the whole batch in one program (what `encode` runs per
+    group). FLOP counts read this one: XLA's cost analysis counts the body
+    of `encode`'s loop once, not once per group."""
     observation = token_budget.apply_token_budget(
         observation, self.encoder.max_tokens, self.tokenizer)
     tokens, mask, cls = self.encoder(observation.tokens, observation.types,
@@ -125,6 +162,29 @@ class Planner(nn.Module):
     if t_input is None:
       t_input = jnp.zeros(x_scaled.shape[:-1], jnp.float32)
     return self.decode_network(encoding, x_scaled, t_input)
+
+
+# A deterministic `Planner.encode` works on groups of observations whose
+# per-layer working set (the attention scores and the FFN activations) is
+# at most this many bytes. Measured on the project's 2-core CPU machine
+# (1 MiB L2 per core, a shared L3; `benchmarks/planner_latency.py
+# --breakdown`): the whole batch of 64 at once ran 3 to 16 times slower
+# than groups of 2 to 4, and groups of 8 to 16 were already slower.
+ENCODE_GROUP_BYTES = 11 * 2 ** 18
+
+
+def encode_group_size(encoder: SceneEncoder, num_slots: int) -> int:
+  """Observations per group of a deterministic `Planner.encode`: as many as
+  keep one layer's `[heads, T, T]` attention scores plus its `[T,
+  ffn_width]` FFN activations (float32, T = 1 + the token slots left by the
+  budget) within `ENCODE_GROUP_BYTES`, at least 1 (4 at the small size, 2
+  at the paper size, 28 for the demo's budget of 64 tokens)."""
+  slots = num_slots if encoder.max_tokens == -1 else min(
+      num_slots, encoder.max_tokens)
+  length = 1 + slots
+  per_observation = 4 * length * (encoder.num_heads * length +
+                                  encoder.ffn_width)
+  return max(1, ENCODE_GROUP_BYTES // per_observation)
 
 
 def make_planner(config: Any = None,

@@ -74,8 +74,9 @@ def planning_step_flops(config, batch: int = 1) -> dict[str, float]:
   x = jax.ShapeDtypeStruct((batch, a), jnp.float32)
   t = jax.ShapeDtypeStruct((batch,), jnp.float32)
 
-  def encode(p, o):
-    return planner.apply({'params': p}, o, method=Planner.encode)
+  def encode(p, o):  # Planner.encode's loop body would be counted once
+    return planner.apply({'params': p}, o, True,
+                         method=Planner.encode_at_once)
 
   if planner.kind in GENERATIVE_KINDS:
     def decode(p, e, x, t):
