@@ -45,6 +45,7 @@ def test_grouped_encoding_equals_the_whole_batch(monkeypatch, batch_shape):
   assert np.array_equal(grouped.mask, whole.mask)
 
 
+@pytest.mark.slow  # compiles the demo policy twice at batch 59
 def test_the_demo_planner_acts_as_without_groups(monkeypatch):
   planner, params, config = checkpoint.load_planner(ROOT / 'checkpoints' /
                                                     'demo')
