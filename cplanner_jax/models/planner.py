@@ -168,8 +168,9 @@ class Planner(nn.Module):
 # per-layer working set (the attention scores and the FFN activations) is
 # at most this many bytes. Measured on the project's 2-core CPU machine
 # (1 MiB L2 per core, a shared L3; `benchmarks/planner_latency.py
-# --breakdown`): the whole batch of 64 at once ran 3 to 16 times slower
-# than groups of 2 to 4, and groups of 8 to 16 were already slower.
+# --breakdown`, under a heavy shared load): the whole batch of 64 at once
+# ran 1.5 (paper size) to 16 (small size) times slower than groups of 2 and
+# 4, and groups of 16 ran 3.5 times slower than groups of 4 (small size).
 ENCODE_GROUP_BYTES = 11 * 2 ** 18
 
 
