@@ -90,12 +90,15 @@ class Planner(nn.Module):
     Deterministic (inference) calls encode a large batch a few observations
     at a time (`encode_group_size`): the same values, computed in a loop
     whose working set stays in the CPU cache (`docs/performance.md`).
-    Training calls (dropout) encode the whole batch at once, as before.
+    Training calls (dropout) encode the whole batch at once, as before, and
+    so do calls on an accelerator, where the cache argument does not hold
+    and a loop would only serialise the batch.
     """
     batch_shape = observation.mask.shape[:-1]
     batch = math.prod(batch_shape)
     group = encode_group_size(self.encoder, self.tokenizer.num_tokens)
-    if not deterministic or batch <= group:
+    if (not deterministic or batch <= group or
+        jax.default_backend() != 'cpu'):
       return self.encode_at_once(observation, deterministic)
     flat = jax.tree.map(
         lambda a: a.reshape((batch,) + a.shape[len(batch_shape):]),
