@@ -647,9 +647,10 @@ def _suite_split_dir(path: str, split: str) -> pathlib.Path | None:
   """The directory `path` names if it reads generated `split` shards
   directly inside the suite's directory (SUITE_DIR/NAME/split.tfrecord*),
   else None."""
-  path = pathlib.Path(path).absolute()
+  path = pathlib.Path(path)
   suite_dir = pathlib.Path(training_config.SUITE_DIR).absolute()
-  if path.name == f'{split}.tfrecord*' and path.parent.parent == suite_dir:
+  if (path.name == f'{split}.tfrecord*' and
+      path.absolute().parent.parent == suite_dir):
     return path.parent
   return None
 
