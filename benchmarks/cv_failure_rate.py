@@ -4,7 +4,7 @@ policies against IDM agents on generated validation scenarios.
     .venv/bin/python benchmarks/cv_failure_rate.py [--num 64]
         [--data 'DIR/validation.tfrecord@K'] [--batch 8]
 
-SCENARIOS.md's target: the constant-velocity SDC with IDM agents fails
+docs/SCENARIOS.md's target: the constant-velocity SDC with IDM agents fails
 in >= 30 % of validation episodes, where failing is a collision or
 off-road at any scored step, or a progress ratio under 50 % (issue 12: a
 stopped start that never moves fails). Also reports the expert (log) SDC against IDM agents and against

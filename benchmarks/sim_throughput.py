@@ -9,7 +9,7 @@ without metrics, with all metrics (overlap, off-road, log divergence,
 kinematic infeasibility, progress) for all objects, and with all metrics of
 the SDC alone, off-road exact (`sdc`, what the evaluator computes). The
 per-scenario metric precompute (road-edge grid index) runs inside the timed
-function. Compile time is reported separately. Waymax on this machine (`WAYMAX.md`): about 5
+function. Compile time is reported separately. Waymax on this machine (`docs/WAYMAX.md`): about 5
 scenario-steps/s with 128 objects and overlap + off-road.
 """
 

@@ -1,4 +1,4 @@
-"""ConsistencyPlanner at the paper's size and schedule (PAPER.md).
+"""ConsistencyPlanner at the paper's size and schedule (docs/PAPER.md).
 
     python -m cplanner_jax.train --config configs/consistency_planner.py --workdir runs/consistency_planner
 

@@ -1,4 +1,4 @@
-"""Consistency, EDM and DPM-Solver settings (`CONSISTENCY.md`).
+"""Consistency, EDM and DPM-Solver settings (`docs/CONSISTENCY.md`).
 
     .venv/bin/python benchmarks/consistency_toy.py
     .venv/bin/python -m pytest tests/generative -q

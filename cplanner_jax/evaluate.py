@@ -260,7 +260,7 @@ def _step_row(result: metrics_lib.MetricResult) -> list:
 
 
 def format_table(rows: list[tuple[str, dict]]) -> str:
-  """A table shaped like the paper's (`PAPER.md`), all numbers in %."""
+  """A table shaped like the paper's (`docs/PAPER.md`), all numbers in %."""
   width = max([24] + [len(name) for name, _ in rows])
   head = (f'| {"method":<{width}} | {"episodes":>8} | {"OR":>6} | '
           f'{"CR":>6} | {"PR":>6} | {"mAR":>6} |')

@@ -5,7 +5,7 @@
         --config.policy.name=expert --config.sim.agents=idm
 
 Defaults are the planning protocol (`cplanner_jax.sim.config.PROTOCOL`, after
-`LATENTDRIVER.md`): the planning harness's environment with IDM agents,
+`docs/LATENTDRIVER.md`): the planning harness's environment with IDM agents,
 DeltaLocal waypoints, 80 steps from frame 10, the SDC scored alone with exact
 metrics.
 """

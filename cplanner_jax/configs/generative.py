@@ -1,4 +1,4 @@
-"""Consistency, EDM and DPM-Solver settings (`CONSISTENCY.md`).
+"""Consistency, EDM and DPM-Solver settings (`docs/CONSISTENCY.md`).
 
     .venv/bin/python benchmarks/consistency_toy.py
     .venv/bin/python -m pytest tests/generative -q
@@ -29,7 +29,7 @@ def get_config() -> ml_collections.ConfigDict:
   # training) or 'distill' (consistency distillation from an EDM teacher).
   config.loss = 'recon'
 
-  # Karras boundaries and the consistency preconditioning (PAPER.md: eps
+  # Karras boundaries and the consistency preconditioning (docs/PAPER.md: eps
   # 0.002, T 80, N 40, rho 7). sigma_data 0.5 is the data scale of the
   # planner's actions in both of their encodings (models/actions.py):
   # range-normalised to [-1, 1] (configs written before standardisation),

@@ -2,7 +2,7 @@
 
     python -m cplanner_jax.models.summary --size paper
 
-`get_config(size)` with size 'paper' (PAPER.md: the bert-mini encoder of the
+`get_config(size)` with size 'paper' (docs/PAPER.md: the bert-mini encoder of the
 PlanT / EasyChauffeur baselines and the paper's DiT decoder), 'small' (a CPU
 demo) or 'tiny' (unit tests). `cplanner_jax.models.make_planner(config)`
 builds the `Planner` module from it; the repository's `configs/planner.py`
@@ -42,7 +42,7 @@ def get_config(size: str = 'paper') -> ml_collections.ConfigDict:
   # Token budget (-1 = all 188 tokens). Reserved: only -1 is implemented.
   config.encoder.max_tokens = -1
 
-  # MLP-Mixer route encoder over S_route (20 x (x, y, yaw)). PAPER.md: token
+  # MLP-Mixer route encoder over S_route (20 x (x, y, yaw)). docs/PAPER.md: token
   # (vector) mixing width 32, route-feature (channel) width 64. The number
   # of layers is open (the paper says "stacked"); 2 here.
   config.route = ml_collections.ConfigDict()
@@ -51,7 +51,7 @@ def get_config(size: str = 'paper') -> ml_collections.ConfigDict:
   config.route.token_hidden = 32
   config.route.channel_hidden = 64
 
-  # DiT decoder network F: 3 blocks, 4 heads, D = 256 (PAPER.md); MLP ratio
+  # DiT decoder network F: 3 blocks, 4 heads, D = 256 (docs/PAPER.md); MLP ratio
   # 4 as in DiT; sinusoidal time embedding of 256 dims, max period 10000.
   # `width` is also the width of the route feature for every kind.
   config.decoder = ml_collections.ConfigDict()
@@ -71,7 +71,7 @@ def get_config(size: str = 'paper') -> ml_collections.ConfigDict:
   config.plant.gru_width = 64
 
   # Actions: H steps of the ego-frame DeltaLocal (dx, dy, dyaw) per 0.1 s,
-  # normalised to [-1, 1] with LatentDriver's ranges (LATENTDRIVER.md).
+  # normalised to [-1, 1] with LatentDriver's ranges (docs/LATENTDRIVER.md).
   # The horizon is open in the paper; 1 = the executed step only.
   config.action = ml_collections.ConfigDict()
   config.action.horizon = 1

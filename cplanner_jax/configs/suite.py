@@ -37,9 +37,9 @@ def get_config() -> ml_collections.ConfigDict:
   # Resampling budget per scenario before giving up (an error).
   config.max_attempts = 25
   # Scenes with fewer objects (valid in any frame) are resampled: WOMD
-  # scenes carry 20-128 (SCENARIOS.md).
+  # scenes carry 20-128 (docs/SCENARIOS.md).
   config.min_num_objects = 20
-  # Validation thresholds (the bicycle envelope of WAYMAX.md's dynamics).
+  # Validation thresholds (the bicycle envelope of docs/WAYMAX.md's dynamics).
   config.max_abs_accel = 6.0
   config.max_abs_curvature = 0.3
   # Padding: identical to real WOMD (PaddingConfig()).

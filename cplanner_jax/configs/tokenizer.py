@@ -22,7 +22,7 @@ def get_config(layout: str = 'default') -> ml_collections.ConfigDict:
   config = ml_collections.ConfigDict()
   config.layout = layout or 'default'
 
-  # Field of view in the ego frame (PAPER.md): x in [-40, 40], y in [-10, 10]
+  # Field of view in the ego frame (docs/PAPER.md): x in [-40, 40], y in [-10, 10]
   # m, borders inside.
   config.fov_length = 80.0
   config.fov_width = 20.0
@@ -60,7 +60,7 @@ def get_config(layout: str = 'default') -> ml_collections.ConfigDict:
   config.route_xy_scale = 40.0
 
   if config.layout == 'latentdriver':
-    # That harness feeds raw m / deg / m/s (LATENTDRIVER.md).
+    # That harness feeds raw m / deg / m/s (docs/LATENTDRIVER.md).
     config.normalize = False
   elif config.layout != 'default':
     raise ValueError('cplanner_jax.configs.tokenizer: unknown layout '

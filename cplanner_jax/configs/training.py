@@ -8,7 +8,7 @@ project's training settings; the named configs (`consistency_planner`,
 training config has `num_train_steps`, `batch_size`, `eval_every`,
 `checkpoint_every` and `seed` at the top level, under those names.
 
-Numbers the paper fixes (PAPER.md): Adam, initial lr 2e-4 with OneCycleLR,
+Numbers the paper fixes (docs/PAPER.md): Adam, initial lr 2e-4 with OneCycleLR,
 20 epochs over WOMD's 487,002 training scenarios, the L1 ('recon') loss, the
 Karras schedule. Open there, chosen here: the batch size, the clipping norm,
 the EMA decay, frames per scenario. Changed here for a run whose result does
@@ -27,7 +27,7 @@ from cplanner_jax.configs import suite as suite_config
 from cplanner_jax.configs import reproduce as reproduce_config
 from cplanner_jax.configs import tokenizer as tokenizer_config
 
-# WOMD v1.1 training split (PAPER.md).
+# WOMD v1.1 training split (docs/PAPER.md).
 WOMD_TRAIN_SCENARIOS = 487_002
 
 # Where the embedded suite's splits live by default: the training configs
@@ -62,7 +62,7 @@ def get_config(kind: str = 'consistency',
   # Scenarios per optimiser step over all devices and processes (each gives
   # `data.frames_per_scenario` samples); must divide by the device count.
   config.batch_size = 256
-  config.num_epochs = 20  # PAPER.md; converted to steps below.
+  config.num_epochs = 20  # docs/PAPER.md; converted to steps below.
   config.num_train_steps = config.num_epochs * WOMD_TRAIN_SCENARIOS // (
       config.batch_size)
   config.eval_every = 2000  # closed-loop validation period, steps

@@ -1,4 +1,4 @@
-"""Scenario pytrees with the fields and conventions of Waymax (`WAYMAX.md`).
+"""Scenario pytrees with the fields and conventions of Waymax (`docs/WAYMAX.md`).
 
 Every type is a `flax.struct` dataclass whose leaves share leading batch
 dimensions `...` that no function here assumes. Readers build them from NumPy

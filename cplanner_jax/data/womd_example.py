@@ -1,6 +1,6 @@
 """WOMD tf.Example features <-> `Scenario` pytree (the layout Waymax reads).
 
-Feature layout (`WAYMAX.md`, "Data"): `state/*` per object slot, split in
+Feature layout (`docs/WAYMAX.md`, "Data"): `state/*` per object slot, split in
 `past` (10), `current` (1) and `future` (80) frames, `roadgraph_samples/*`
 per map sample, `traffic_light_state/<part>/*` as `[T, L]`, `scenario/id`.
 Decoding concatenates the parts to 91 frames, wraps yaw, replaces box sizes

@@ -18,7 +18,7 @@ The three losses share one signature and one switch, `ConsistencyConfig.loss`:
   only time one-step sampling queries (0: the paper's). It regresses x0,
   so at T (SNR ~ 0.006) its optimum f(x_T, T) tends to the conditional
   median of a: one-step samples may collapse between modes
-  (`CONSISTENCY.md`).
+  (`docs/CONSISTENCY.md`).
 * 'ict', improved consistency training (Song & Dhariwal 2023):
   1 / (t_{n+1} - t_n) * pseudo_huber(f(a + t_{n+1} z, t_{n+1}),
   stopgrad f(a + t_n z, t_n)), the same z, n from the discretised lognormal

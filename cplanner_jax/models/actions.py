@@ -1,7 +1,7 @@
 """The planner's action: H ego-frame DeltaLocal steps, normalised to [-1, 1].
 
 One step is the "waypoint" action of the Waymax planning baselines
-(`LATENTDRIVER.md`): the displacement (dx, dy, dyaw) over the next 0.1 s in
+(`docs/LATENTDRIVER.md`): the displacement (dx, dy, dyaw) over the next 0.1 s in
 the ego frame at that step, applied with `sim.dynamics.DeltaLocal`. A model
 predicts H steps ([..., H, 3], flattened to [..., H * 3] for the generative
 core); the planner executes the first and replans every step.
@@ -43,7 +43,7 @@ from cplanner_jax.sim.dynamics import base
 
 # The data standard deviation the preconditioning assumes: standardised
 # actions have exactly this std per dimension, range-normalised ones about
-# it at most (CONSISTENCY.md).
+# it at most (docs/CONSISTENCY.md).
 SIGMA_DATA = 0.5
 # The smallest std a standardisation divides by (range-normalised units):
 # a dimension that never varies in a (toy) training split would divide by 0.

@@ -14,7 +14,7 @@ Both return the normalised action chunk `[..., H * 3]` (the layout of
   so far, (x, y, yaw) in the ego frame at step 0 (m, rad; zero at k = 0),
   and the output is step k's normalised DeltaLocal delta, which is
   denormalised (unclipped) and composed onto the waypoint for the next
-  input. LATENTDRIVER.md notes that the harness' PlanT head has 2 outputs
+  input. docs/LATENTDRIVER.md notes that the harness' PlanT head has 2 outputs
   where a waypoint needs 3; this one has 3.
 """
 

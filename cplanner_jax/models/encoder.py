@@ -1,7 +1,7 @@
 """BERT-style scene encoder over the tokenizer's `Observation` tokens.
 
 Post-LN, as BERT (and the bert-mini encoder of PlanT / EasyChauffeur that
-PAPER.md names): each layer is `x = LN(x + Drop(Attn(x)))`,
+docs/PAPER.md names): each layer is `x = LN(x + Drop(Attn(x)))`,
 `x = LN(x + Drop(FFN(x)))`, GELU (exact, erf) in the FFN, and the embedding
 sum is normalised and dropped out before the first layer.
 

@@ -2,7 +2,7 @@
 
 The network sees the time feature the generative core chooses (e.g.
 250 ln t for the consistency function, 0.25 ln sigma for EDM;
-CONSISTENCY.md), not t itself.
+docs/CONSISTENCY.md), not t itself.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Frozen configuration of the simulator (`WAYMAX.md`).
+"""Frozen configuration of the simulator (`docs/WAYMAX.md`).
 
 These dataclasses are hashable, so a `SimConfig` is a static argument of
 every jitted env function. The evaluator's ml_collections config
@@ -20,7 +20,7 @@ AGENT_NAMES = ('log', 'idm', 'constant_velocity')
 
 @dataclasses.dataclass(frozen=True)
 class IDMConfig:
-  """IDM route policy parameters; defaults are Waymax's (`WAYMAX.md`).
+  """IDM route policy parameters; defaults are Waymax's (`docs/WAYMAX.md`).
 
   Attributes:
     desired_vel: v0, m/s.
@@ -82,7 +82,7 @@ class SimConfig:
   environment, IDM agents, DeltaLocal, 80 steps from frame 10.
 
   Attributes:
-    environment: which closed loop the agents live in (`WAYMAX.md`):
+    environment: which closed loop the agents live in (`docs/WAYMAX.md`):
       * 'harness': the planning harness's environment (LatentDriver's fork of
         Waymax, where the paper's numbers come from): every non-SDC object is
         driven by `agents` with no frame-0 exclusion, no object the agents

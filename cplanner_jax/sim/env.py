@@ -1,4 +1,4 @@
-"""The closed-loop environment: reset, step and rollout (`WAYMAX.md`).
+"""The closed-loop environment: reset, step and rollout (`docs/WAYMAX.md`).
 
 All functions are pure and batch-agnostic: a `SimulatorState` with any
 leading batch shape `...` (or none, inside a user's `jax.vmap`) goes in and

@@ -13,7 +13,7 @@ the settings in which that environment computes what `config` says, and
 refuses the others (`check_supported`, `UnsupportedOnWaymaxError`) rather
 than return another environment's numbers.
 
-Our pytrees mirror Waymax's datatypes field for field (`WAYMAX.md`), so the
+Our pytrees mirror Waymax's datatypes field for field (`docs/WAYMAX.md`), so the
 conversion is a renaming; the policy interface stays ours: the policy sees
 our `SimulatorState` (converted back at every step) and returns our
 `Action`, which is handed to Waymax as its `Action(data, valid)`.

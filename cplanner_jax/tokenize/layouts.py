@@ -12,7 +12,7 @@ Default layout (this project), 188 tokens x 6 features:
   lower storage index first); masked tokens are all zero with type PADDING.
   Types: `TokenType` below, neighbours typed by object class.
 
-'latentdriver' layout (github: Sephirex-X/LatentDriver, `LATENTDRIVER.md`),
+'latentdriver' layout (github: Sephirex-X/LatentDriver, `docs/LATENTDRIVER.md`),
 188 tokens x 7 columns [type, 6 features]:
   slots   route (20) | objects (128, dataset order, the SDC included) |
           road (40)

@@ -154,7 +154,7 @@ def _round_cm_float32(xy: np.ndarray) -> np.ndarray:
   """The harness's 1 cm rounding: `[P, 2]` -> `[P, 2]` float64.
 
   Where: on the raw polyline points, before RDP, for every road polyline
-  and for the route (LATENTDRIVER.md: "Points rounded to 1 cm, RDP ...";
+  and for the route (docs/LATENTDRIVER.md: "Points rounded to 1 cm, RDP ...";
   the route uses "the same RDP + split"). How: the harness holds Waymax's
   float32 coordinates and calls `np.round(points, 2)` on them, which
   scales by 100, rounds half to even and scales back *in float32*; near a

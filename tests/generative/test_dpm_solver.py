@@ -6,7 +6,7 @@ ODE solution are closed-form (`gaussian_helpers`). The relative error is
 solver has to get right (mu alone is reproduced by any grid). Measured here:
   logSNR  5: 0.084  10: 0.040  20: 0.017  40: 0.0045
   Karras  5: 0.135  10: 0.159  20: 0.049  40: 0.010
-(CONSISTENCY.md quotes 0.04 logSNR / 0.16 Karras at 10 steps.) The Karras
+(docs/CONSISTENCY.md quotes 0.04 logSNR / 0.16 Karras at 10 steps.) The Karras
 grid is not monotone from 5 to 10 steps: at 5 its points happen to fall
 kindly for this Gaussian, so only 10 -> 20 -> 40 is asserted for it.
 """

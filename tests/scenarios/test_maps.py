@@ -37,7 +37,7 @@ MAPS = _maps()
 @pytest.mark.parametrize('name', sorted(MAPS))
 def test_road_lies_left_of_every_edge(name):
   """A point 0.4 m left of each edge segment is on the drivable area, one
-  0.4 m right is not: the off-road sign convention of WAYMAX.md."""
+  0.4 m right is not: the off-road sign convention of docs/WAYMAX.md."""
   road_map = MAPS[name]
   area = road_map.area
   shapely.prepare(area)

@@ -118,7 +118,7 @@ def test_scene_contents_look_like_womd(generated_scenarios):
 
 def test_every_scene_is_dense_and_mostly_vehicles(generated_scenarios,
                                                    suite_config):
-  """SCENARIOS.md: 20-130 objects per scene, most of them vehicles (WOMD:
+  """docs/SCENARIOS.md: 20-130 objects per scene, most of them vehicles (WOMD:
   83-128 object slots, 50-84 valid at the current frame)."""
   assert suite_config.min_num_objects >= 20
   objects, valid_now = [], []

@@ -1,4 +1,4 @@
-"""IDM route following at every branch of `WAYMAX.md` ("Route following"),
+"""IDM route following at every branch of `docs/WAYMAX.md` ("Route following"),
 from hand-computed cases: the end test on the advanced point, the velocity
 along the yaw before the projection, the slowest lead at the first colliding
 copy, removal only above 1 m/s with `invalidate_on_end`, and the 0.01 m

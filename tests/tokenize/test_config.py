@@ -26,7 +26,7 @@ REPO_CONFIG = (pathlib.Path(__file__).resolve().parents[2] / 'configs' /
 def test_defaults_are_the_paper_numbers():
   config = TokenizerConfig()
   assert config.layout == 'default' and config.normalize
-  # Field of view: x in [-40, 40], y in [-10, 10] m (PAPER.md).
+  # Field of view: x in [-40, 40], y in [-10, 10] m (docs/PAPER.md).
   assert (config.fov_length, config.fov_width) == (80.0, 20.0)
   assert config.half_fov == (40.0, 10.0)
   # 40 road + 20 route + 127 neighbours + 1 ego = 188 tokens of 6 columns.

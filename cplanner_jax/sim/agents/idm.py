@@ -1,4 +1,4 @@
-"""IDM route policy for the non-ego objects (`WAYMAX.md`).
+"""IDM route policy for the non-ego objects (`docs/WAYMAX.md`).
 
 Each controlled object follows its own logged path at a speed set by the
 Intelligent Driver Model, braking for the first object found in 11 copies of
@@ -229,7 +229,7 @@ def idm_route_update(current: datatypes.Trajectory,
                      route: Route | datatypes.Trajectory,
                      config: IDMConfig, invalidate_on_end: bool = False
                      ) -> datatypes.Trajectory:
-  """Next state of every object under the IDM route policy (`WAYMAX.md`,
+  """Next state of every object under the IDM route policy (`docs/WAYMAX.md`,
   "Route following").
 
   The object advances (v + v') / 2 dt along its current yaw to a point p.

@@ -1,4 +1,4 @@
-"""Dynamics models behind one forward / inverse interface (`WAYMAX.md`)."""
+"""Dynamics models behind one forward / inverse interface (`docs/WAYMAX.md`)."""
 
 from cplanner_jax.sim.dynamics.base import (Action, DynamicsModel,
                                             apply_update, get_frame,

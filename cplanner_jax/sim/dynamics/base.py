@@ -4,7 +4,7 @@ A dynamics model maps an action and the objects' current state to their
 next state (`forward`) and back (`inverse`). States at one frame are
 `Trajectory` pytrees without the time axis: every field `[..., N]`.
 
-The shared update rule (`WAYMAX.md`) turns those per-object updates into the
+The shared update rule (`docs/WAYMAX.md`) turns those per-object updates into the
 next frame of the simulated trajectory: objects not controlled take the log
 at t+1, controlled objects that exist take their update.
 """

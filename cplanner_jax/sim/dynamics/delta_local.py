@@ -1,5 +1,5 @@
 """DeltaLocal: (dx, dy, dyaw) in the object's own frame (the planners'
-"waypoint" action, `LATENTDRIVER.md`)."""
+"waypoint" action, `docs/LATENTDRIVER.md`)."""
 
 from __future__ import annotations
 

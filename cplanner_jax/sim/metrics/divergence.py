@@ -1,5 +1,5 @@
 """Log divergence: planar distance between the simulated and logged
-positions at the current frame; valid where both are valid (`WAYMAX.md`)."""
+positions at the current frame; valid where both are valid (`docs/WAYMAX.md`)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Episode aggregation: what the planning papers report per episode.
 
 Waymax returns per-step metrics only; the planning harness
-(`LATENTDRIVER.md`) aggregates them. A rollout's metrics have `S + 1`
+(`docs/LATENTDRIVER.md`) aggregates them. A rollout's metrics have `S + 1`
 entries along their time axis (the state before each of the `S` steps, then
 the final state); only the first `S` (frames 10..89) are scored:
   * off-road / collision: 1 if the SDC is off-road / overlaps at any scored

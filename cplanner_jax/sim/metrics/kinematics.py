@@ -1,5 +1,5 @@
 """Kinematic infeasibility: the bicycle model's inverse from t-1 to t asks
-for an acceleration or curvature beyond what a car can do (`WAYMAX.md`).
+for an acceleration or curvature beyond what a car can do (`docs/WAYMAX.md`).
 
 The inverse is the dynamics package's `InvertibleBicycleModel.inverse` with
 its clipping bounds lifted (a clipped action could never exceed them); the

@@ -1,6 +1,6 @@
 """Off-road: signed distance of box corners to the nearest road-edge point.
 
-Semantics (`WAYMAX.md`): each of the 4 box corners, with z set to the box
+Semantics (`docs/WAYMAX.md`): each of the 4 box corners, with z set to the box
 centre's z, is matched to the nearest valid road-edge point (type 15 or 16)
 by the squared distance over `(dx, dy, 2 dz)`. With `p = corner - nearest`,
 the sign is that of `cross(p, dir)` with the nearest point's direction, or

@@ -1,6 +1,6 @@
 """Overlap: does an object's box overlap any other valid object's box.
 
-Semantics (`WAYMAX.md`): boxes `(x, y, length, width, yaw)` at the current
+Semantics (`docs/WAYMAX.md`): boxes `(x, y, length, width, yaw)` at the current
 frame, strict separating-axis test (`geometry.pairwise_boxes_overlap`, the
 all-pairs form of `geometry.boxes_overlap`: touching edges do not overlap),
 self-pairs excluded, pairs masked by the *other* object's validity; valid =

@@ -1,4 +1,4 @@
-"""Log-based progress ratio of the planning baselines (`LATENTDRIVER.md`).
+"""Log-based progress ratio of the planning baselines (`docs/LATENTDRIVER.md`).
 
 `L` is the arc length of the object's whole logged trajectory (all 91
 frames, only valid points: the harness's jump to the origin at invalid
