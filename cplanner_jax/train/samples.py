@@ -162,6 +162,35 @@ def _with_ego(state: SimulatorState, sdc, ego: datatypes.Trajectory
   return state.replace(sim_trajectory=sim)
 
 
+def _offset_pose(pose: datatypes.Trajectory, longitudinal, lateral, yaw
+                 ) -> datatypes.Trajectory:
+  """`pose` (one frame, scalars) moved in its own frame: `longitudinal`
+  metres ahead, `lateral` metres to the left, turned by `yaw` radians."""
+  c, s = jnp.cos(pose.yaw), jnp.sin(pose.yaw)
+  return pose.replace(x=pose.x + c * longitudinal - s * lateral,
+                      y=pose.y + s * longitudinal + c * lateral,
+                      yaw=datatypes.wrap_yaw(pose.yaw + yaw))
+
+
+def offset_log_state(scenario: TrainingScenario, timestep, longitudinal,
+                     lateral, yaw, config: SampleConfig):
+  """(state, raw expert step `[3]`): the log-replay state at `timestep`
+  (unbatched scenario) with the SDC's pose offset in its own frame (the
+  speed kept), and the expert's way back from there, the step toward the
+  SDC's next logged pose clipped to the action ranges. A perturbed sample
+  without its correction steps: what a diagnostic of a trained planner's
+  reaction to a drift feeds it."""
+  sdc = jnp.argmax(scenario.object_metadata.is_sdc)
+  log_sdc = _sdc_frames(scenario.log_trajectory, sdc)
+  t = jnp.asarray(timestep, jnp.int32)
+  state = log_replay_state(scenario, t)
+  ego = _offset_pose(_frame(_sdc_frames(state.sim_trajectory, sdc), t),
+                     longitudinal, lateral, yaw)
+  first = _correction(ego, _frame(log_sdc, t + 1), config.action_space,
+                      DeltaLocal())
+  return _with_ego(state, sdc, ego), first
+
+
 def _correction(ego, target, space: actions_lib.ActionSpace,
                 dynamics: DeltaLocal):
   """The expert's way back: the step toward `target`, clipped to the
@@ -183,13 +212,10 @@ def _perturbed_sample(scenario: TrainingScenario, t0, rng,
   u = lambda key, bound: jax.random.uniform(key, (), jnp.float32, -bound,
                                             bound)
   start = _frame(log_sdc, t0)
-  c, s = jnp.cos(start.yaw), jnp.sin(start.yaw)
   lon, lat = u(k_lon, p.max_longitudinal), u(k_lat, p.max_lateral)
   scale = 1.0 + u(k_speed, p.max_speed_scale)
-  ego = start.replace(x=start.x + c * lon - s * lat,
-                      y=start.y + s * lon + c * lat,
-                      yaw=datatypes.wrap_yaw(start.yaw + u(k_yaw, p.max_yaw)),
-                      vel_x=start.vel_x * scale, vel_y=start.vel_y * scale)
+  ego = _offset_pose(start, lon, lat, u(k_yaw, p.max_yaw)).replace(
+      vel_x=start.vel_x * scale, vel_y=start.vel_y * scale)
   last = config.frame_range[1]
   steps = jax.random.randint(k_steps, (), 0, p.max_correction_steps + 1)
   steps = jnp.minimum(steps, last - t0)
