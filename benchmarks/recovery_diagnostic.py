@@ -382,7 +382,7 @@ def diagnose(path: str, scenarios: list, args) -> dict:
   spread = step_spread(spread_steps(
       learned.policy, params, observations,
       jax.random.split(k_spread, targets.shape[0]), args.draws,
-      max(1, args.chunk * f * 4 // args.draws)))
+      args.chunk * f))
   spread_s = time.time() - start
   # The evaluator's default sampler (`load_learned_policy`, steps None).
   steps = {'consistency': 1, 'diffusion': 10}.get(planner.kind, 0)
@@ -401,6 +401,20 @@ def diagnose(path: str, scenarios: list, args) -> dict:
 
 def _label(result: dict) -> str:
   return f"{result['checkpoint']} ({result['kind']}, seed {result['train_seed']})"
+
+
+def reaction(fit: dict) -> str:
+  """'steers back' / 'drifts on' where the slope is more than two standard
+  errors below / above 0, else 'none'."""
+  if fit['slope'] < -2 * fit['stderr']:
+    return 'steers back'
+  if fit['slope'] > 2 * fit['stderr']:
+    return 'drifts on'
+  return 'none'
+
+
+def _ratio(fit: dict, expert: dict) -> str:
+  return f"{fit['slope'] / expert['slope']:.2f}" if expert['slope'] else '-'
 
 
 def _pm(fit: dict, digits: int = 3) -> str:
@@ -422,26 +436,22 @@ def recovery_tables(results: list[dict]) -> str:
             f"{rec['mean_dx'][i]:.3f} | {rec['mean_dy'][i]:+.4f} | "
             f"{rec['mean_dyaw'][i]:+.4f} | {rec['expert_mean_dy'][i]:+.4f} | "
             f"{rec['expert_mean_dyaw'][i]:+.4f} |")
-  lines += ['', 'slopes (least squares, ± standard error; negative = steers '
-            'back; share of observations with a negative slope)', '',
-            '| checkpoint | dy / lateral | neg. share | expert | '
-            'dyaw / yaw | neg. share | expert | dyaw / lateral (rad/m) | '
-            'dy / yaw (m/rad) | corrects? |',
-            '|---|---|---|---|---|---|---|---|---|---|']
+  lines += ['', 'slopes (least squares over the offsets, ± standard error; '
+            'negative = steers back; x expert = the slope over the '
+            "expert's; neg. = share of observations with a negative slope)",
+            '', '| checkpoint | dy / lateral | x expert | neg. | dyaw / yaw | '
+            'x expert | neg. | dyaw / lateral (rad/m) | dy / yaw (m/rad) | '
+            'lateral | yaw |', '|---|---|---|---|---|---|---|---|---|---|---|']
   for r in results:
     lat, yaw = r['recovery']['lateral'], r['recovery']['yaw']
-    corrects = ('yes' if lat['dy_slope']['slope'] < 0 and
-                yaw['dyaw_slope']['slope'] < 0 else
-                'lateral only' if lat['dy_slope']['slope'] < 0 else
-                'yaw only' if yaw['dyaw_slope']['slope'] < 0 else 'no')
     lines.append(
         f"| {_label(r)} | {_pm(lat['dy_slope'])} | "
-        f"{lat['dy_slope']['negative_share']:.2f} | "
-        f"{lat['expert_dy_slope']['slope']:+.3f} | {_pm(yaw['dyaw_slope'])} | "
+        f"{_ratio(lat['dy_slope'], lat['expert_dy_slope'])} | "
+        f"{lat['dy_slope']['negative_share']:.2f} | {_pm(yaw['dyaw_slope'])} | "
+        f"{_ratio(yaw['dyaw_slope'], yaw['expert_dyaw_slope'])} | "
         f"{yaw['dyaw_slope']['negative_share']:.2f} | "
-        f"{yaw['expert_dyaw_slope']['slope']:+.3f} | "
         f"{_pm(lat['dyaw_slope'], 4)} | {_pm(yaw['dy_slope'])} | "
-        f"{corrects} |")
+        f"{reaction(lat['dy_slope'])} | {reaction(yaw['dyaw_slope'])} |")
   return '\n'.join(lines)
 
 

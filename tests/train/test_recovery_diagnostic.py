@@ -170,3 +170,10 @@ def test_an_offset_moves_the_ego_in_its_own_frame_and_the_expert_back(
   # The way back turns against the yaw offset, exactly, when unclipped.
   assert abs(float(base_step[2])) + yaw < config.action_space.high[2]
   assert float(step[2]) == pytest.approx(float(base_step[2]) - yaw, abs=1e-5)
+
+
+def test_reaction_needs_two_standard_errors(diagnostic):
+  fit = lambda slope, stderr: {'slope': slope, 'stderr': stderr}
+  assert diagnostic.reaction(fit(-0.3, 0.1)) == 'steers back'
+  assert diagnostic.reaction(fit(-0.1, 0.1)) == 'none'
+  assert diagnostic.reaction(fit(0.25, 0.1)) == 'drifts on'
