@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import pathlib
 import sys
@@ -403,9 +404,16 @@ def _label(result: dict) -> str:
   return f"{result['checkpoint']} ({result['kind']}, seed {result['train_seed']})"
 
 
-def reaction(fit: dict) -> str:
+# A slope below this share of the expert's (in size) is no reaction.
+MIN_REACTION = 0.05
+
+
+def reaction(fit: dict, expert: dict) -> str:
   """'steers back' / 'drifts on' where the slope is more than two standard
-  errors below / above 0, else 'none'."""
+  errors below / above 0 and at least `MIN_REACTION` of the expert's in
+  size, else 'none'."""
+  if abs(fit['slope']) < MIN_REACTION * abs(expert['slope']):
+    return 'none'
   if fit['slope'] < -2 * fit['stderr']:
     return 'steers back'
   if fit['slope'] > 2 * fit['stderr']:
@@ -438,7 +446,9 @@ def recovery_tables(results: list[dict]) -> str:
             f"{rec['expert_mean_dyaw'][i]:+.4f} |")
   lines += ['', 'slopes (least squares over the offsets, ± standard error; '
             'negative = steers back; x expert = the slope over the '
-            "expert's; neg. = share of observations with a negative slope)",
+            "expert's; neg. = share of observations with a negative slope; "
+            f'a reaction needs 2 standard errors and {MIN_REACTION:g} x the '
+            "expert's slope)",
             '', '| checkpoint | dy / lateral | x expert | neg. | dyaw / yaw | '
             'x expert | neg. | dyaw / lateral (rad/m) | dy / yaw (m/rad) | '
             'lateral | yaw |', '|---|---|---|---|---|---|---|---|---|---|---|']
@@ -451,7 +461,8 @@ def recovery_tables(results: list[dict]) -> str:
         f"{_ratio(yaw['dyaw_slope'], yaw['expert_dyaw_slope'])} | "
         f"{yaw['dyaw_slope']['negative_share']:.2f} | "
         f"{_pm(lat['dyaw_slope'], 4)} | {_pm(yaw['dy_slope'])} | "
-        f"{reaction(lat['dy_slope'])} | {reaction(yaw['dyaw_slope'])} |")
+        f"{reaction(lat['dy_slope'], lat['expert_dy_slope'])} | "
+        f"{reaction(yaw['dyaw_slope'], yaw['expert_dyaw_slope'])} |")
   return '\n'.join(lines)
 
 
@@ -492,11 +503,24 @@ def spread_table(results: list[dict], draws: int) -> str:
   return '\n'.join(lines)
 
 
+def print_tables(results: list[dict], draws: int) -> None:
+  print()
+  print(recovery_tables(results))
+  print()
+  print(loss_table(results))
+  print()
+  print(spread_table(results, draws))
+
+
 def main():
   parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  parser.add_argument('--checkpoint', nargs='+', required=True,
+  source = parser.add_mutually_exclusive_group(required=True)
+  source.add_argument('--checkpoint', nargs='+',
                       help='training workdirs (or copies: config.json plus '
                       'best/ or checkpoints/)')
+  source.add_argument('--tables-from', nargs='+', metavar='JSON',
+                      help="print the tables of earlier runs' JSON files "
+                      '(their results side by side) and write nothing')
   parser.add_argument('--data', default=(
       'data_cache/suite/validation/validation.tfrecord*'),
       help='held-out scenarios: a file, glob or path@N')
@@ -517,6 +541,11 @@ def main():
                'loss_draws', 'chunk'):
     if getattr(args, name) < 1:
       parser.error(f'--{name.replace("_", "-")} must be >= 1')
+  if args.tables_from:
+    runs = [json.loads(pathlib.Path(p).read_text()) for p in args.tables_from]
+    print_tables([r for run in runs for r in run['results']],
+                 runs[0]['draws'])
+    return
   padding = datatypes.PaddingConfig()
   scenarios = read_scenarios(args.data, args.num_scenarios, padding)
   print(f'{len(scenarios)} held-out scenarios from {args.data}', flush=True)
@@ -526,12 +555,7 @@ def main():
     results.append(diagnose(path, scenarios, args))
     print(f'{path}: {time.time() - start:.0f} s '
           f"{results[-1]['seconds']}", flush=True)
-  print()
-  print(recovery_tables(results))
-  print()
-  print(loss_table(results))
-  print()
-  print(spread_table(results, args.draws))
+  print_tables(results, args.draws)
   print(f'\n{len(scenarios)} scenarios x {args.frames_per_scenario} frames '
         f'(seed {args.seed}) of {args.data}; jax {jax.__version__}; '
         f'{os.cpu_count()} CPU cores (shared)')

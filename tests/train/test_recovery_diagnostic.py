@@ -174,6 +174,9 @@ def test_an_offset_moves_the_ego_in_its_own_frame_and_the_expert_back(
 
 def test_reaction_needs_two_standard_errors(diagnostic):
   fit = lambda slope, stderr: {'slope': slope, 'stderr': stderr}
-  assert diagnostic.reaction(fit(-0.3, 0.1)) == 'steers back'
-  assert diagnostic.reaction(fit(-0.1, 0.1)) == 'none'
-  assert diagnostic.reaction(fit(0.25, 0.1)) == 'drifts on'
+  expert = fit(-1.0, 0.0)
+  assert diagnostic.reaction(fit(-0.3, 0.1), expert) == 'steers back'
+  assert diagnostic.reaction(fit(-0.1, 0.1), expert) == 'none'
+  assert diagnostic.reaction(fit(0.25, 0.1), expert) == 'drifts on'
+  # Significant but below MIN_REACTION of the expert's slope: no reaction.
+  assert diagnostic.reaction(fit(0.001, 0.0001), expert) == 'none'
