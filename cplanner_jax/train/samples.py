@@ -255,6 +255,44 @@ def _ego(state: SimulatorState) -> datatypes.Trajectory:
                 state.timestep)
 
 
+def _with_ego(state: SimulatorState, sdc, ego: datatypes.Trajectory
+              ) -> SimulatorState:
+  """`state` with the SDC's current frame replaced by `ego` (scalars)."""
+  t = state.timestep
+  sim = jax.tree.map(lambda a, v: a.at[sdc, t].set(v.astype(a.dtype)),
+                     state.sim_trajectory, ego)
+  return state.replace(sim_trajectory=sim)
+
+
+def _offset_pose(pose: datatypes.Trajectory, longitudinal, lateral, yaw
+                 ) -> datatypes.Trajectory:
+  """`pose` (one frame, scalars) moved in its own frame: `longitudinal`
+  metres ahead, `lateral` metres to the left, turned by `yaw` radians."""
+  c, s = jnp.cos(pose.yaw), jnp.sin(pose.yaw)
+  return pose.replace(x=pose.x + c * longitudinal - s * lateral,
+                      y=pose.y + s * longitudinal + c * lateral,
+                      yaw=datatypes.wrap_yaw(pose.yaw + yaw))
+
+
+def offset_log_state(scenario: TrainingScenario, timestep, longitudinal,
+                     lateral, yaw, config: SampleConfig):
+  """(state, raw expert step `[3]`): the log-replay state at `timestep`
+  (unbatched scenario) with the SDC's pose offset in its own frame (the
+  speed kept), and the expert's full way back from there: the step to the
+  SDC's next logged pose, clipped to the action ranges
+  (`correction_step` with one step). Not a training sample (those drift
+  through the dynamics): what a diagnostic of a trained planner's reaction
+  to an offset feeds it."""
+  sdc = jnp.argmax(scenario.object_metadata.is_sdc)
+  log_sdc = _sdc_frames(scenario.log_trajectory, sdc)
+  t = jnp.asarray(timestep, jnp.int32)
+  state = log_replay_state(scenario, t)
+  ego = _offset_pose(_frame(_sdc_frames(state.sim_trajectory, sdc), t),
+                     longitudinal, lateral, yaw)
+  first = correction_step(ego, log_sdc, t, config.action_space, 1)
+  return _with_ego(state, sdc, ego), first
+
+
 def _clip(step, space: actions_lib.ActionSpace):
   return jnp.clip(step, jnp.asarray(space.low), jnp.asarray(space.high))
 
