@@ -1,6 +1,7 @@
 """The TFDS builder: round trip, no TensorFlow, and in-graph tokens."""
 
 import importlib.util
+import os
 import subprocess
 import sys
 
@@ -64,8 +65,16 @@ def test_regenerated_records_are_a_new_dataset(tmp_path):
               tokenizer=tokenize.TokenizerConfig())
   first = dataset_lib.dataset_key(**base)
   assert dataset_lib.dataset_key(**base) == first
+  stat = source.stat()
+  # Another size at the same modification time ...
   source.write_bytes(b'second, longer')
-  assert dataset_lib.dataset_key(**base) != first
+  os.utime(source, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+  assert source.stat().st_mtime_ns == stat.st_mtime_ns
+  resized = dataset_lib.dataset_key(**base)
+  assert resized != first
+  # ... and the same size at another modification time each change it.
+  os.utime(source, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
+  assert dataset_lib.dataset_key(**base) not in (first, resized)
 
 
 _NO_TF = '''
