@@ -206,6 +206,7 @@ def test_losses_jit_with_a_traced_step(name):
   value, grads = loss_and_grad(params, A, RNG, jnp.int32(500))
   np.testing.assert_allclose(value, _loss(name, params), rtol=1e-5)
   assert all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree.leaves(grads))
-  # Leading dims beyond [B] are samples too.
+  # Leading dims beyond [B] are samples too: the same samples folded into
+  # [4, B / 4] draw the same noise and times, so the loss is the same.
   folded = _loss(name, params, a=A.reshape(4, B // 4, D))
-  assert np.isfinite(float(folded))
+  np.testing.assert_allclose(folded, _loss(name, params), rtol=1e-5)
