@@ -109,9 +109,19 @@ def test_scene_contents_look_like_womd(generated_scenarios):
   total = sum(counts.values())
   assert counts[1] / total > 0.6                 # mostly vehicles
   assert counts[2] > 0 and counts[3] > 0         # some pedestrians, cyclists
-  assert 20 <= np.mean(objects) <= 128
+  # Object counts spread below the 128 slots rather than filling them
+  # (160 suite-2.2.0 scenes: mean 88.5, 10 % of scenes at 128).
+  objects = np.asarray(objects)
+  assert 60 <= np.mean(objects) <= 115
+  assert np.mean(objects >= 128) < 0.3
   assert np.mean(valid_now) >= 15
-  assert 0.0 <= min(sdc_speed) and max(sdc_speed) <= 35.0  # freeways
+  # SDC speeds at frame 10: some SDCs wait at rest (queues, stop signs,
+  # yields), most drive, some fast (the same scenes: 14 % below 0.5 m/s,
+  # 30 % above 10 m/s, at most 25.5 m/s).
+  sdc_speed = np.asarray(sdc_speed)
+  assert max(sdc_speed) <= 35.0  # freeways
+  assert 0.03 <= np.mean(sdc_speed < 0.5) <= 0.35
+  assert np.mean(sdc_speed > 10.0) >= 0.1
   assert np.mean(sdc_speed) > 4.0
   assert late > 0 and early_leave > 0            # objects enter and leave view
 
