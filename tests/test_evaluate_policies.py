@@ -1,19 +1,24 @@
 """Every policy name of the evaluator drives full episodes, the learned ones
-from tiny untrained checkpoints written the way the trainer writes them;
-and the reproduction table's JSON has every field."""
+from tiny checkpoints (perturbed initial weights) written the way the
+trainer writes them, their actions those of the policy itself; and the
+reproduction table's JSON has every field."""
 
 import json
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cplanner_jax import evaluate, reproduce
+from cplanner_jax import evaluate, models, planning, reproduce, tokenize
 from cplanner_jax.configs import evaluate as evaluate_config
 from cplanner_jax.configs import reproduce as reproduce_config
 from cplanner_jax.configs import training
-from cplanner_jax.data import datatypes
+from cplanner_jax.data import datatypes, reader
 from cplanner_jax.planning import checkpoint
 from cplanner_jax.scenarios import generate
+from cplanner_jax.sim import env
+from cplanner_jax.sim.config import sim_config_from
 from cplanner_jax.train import trainer
 
 # policy name -> (policy.steps, policy.num_candidates, action horizon): the
@@ -36,24 +41,44 @@ def records(tmp_path_factory):
   return f'{out}/validation.tfrecord*'
 
 
+def _perturb(params, seed: int, scale: float = 0.1):
+  """`params` plus Gaussian noise on every leaf: a fresh decoder outputs
+  exactly 0, so its plans would not depend on the scene (NumPy noise: eager
+  `jax.random` compiles one program per leaf shape)."""
+  rng = np.random.default_rng(seed)
+  return jax.tree.map(
+      lambda leaf: jnp.asarray(
+          np.asarray(leaf) + scale * rng.normal(size=leaf.shape),
+          leaf.dtype), params)
+
+
 @pytest.fixture(scope='module')
-def checkpoints(tmp_path_factory):
-  """{policy name: workdir} of tiny untrained planners."""
+def learned(tmp_path_factory):
+  """{policy name: (workdir, training config, EMA params)} of tiny planners
+  with perturbed weights, written the way the trainer writes them."""
   out = {}
-  for name, (_, _, horizon) in CASES.items():
+  for seed, (name, (_, _, horizon)) in enumerate(CASES.items()):
     if name not in evaluate.LEARNED_KINDS:
       continue
     config = training.get_config(evaluate.LEARNED_KINDS[name], 'tiny')
     config.planner.action.horizon = horizon
     workdir = tmp_path_factory.mktemp(name)
     run = trainer.Trainer(config, workdir)
+    state = run.init_state()
+    state = state.replace(ema_params=_perturb(state.ema_params, seed))
     checkpoint.save_config(workdir, config)
     manager = checkpoint.manager(workdir / checkpoint.CHECKPOINTS,
                                  max_to_keep=1)
-    trainer.save_state(manager, 0, run.init_state(), loader_state={})
+    trainer.save_state(manager, 0, state, loader_state={})
     manager.wait_until_finished()
-    out[name] = str(workdir)
+    out[name] = (str(workdir), config, state.ema_params)
   return out
+
+
+@pytest.fixture(scope='module')
+def checkpoints(learned):
+  """{policy name: workdir} of the tiny planners."""
+  return {name: workdir for name, (workdir, _, _) in learned.items()}
 
 
 def _config(tmp_path, records, name, checkpoints):
@@ -70,11 +95,43 @@ def _config(tmp_path, records, name, checkpoints):
   return config
 
 
+def _first_step_plans(config, name, learned, index):
+  """`(candidates [K, H, 2], plan [H, 2])` of the first planning step of
+  scenario `index`, sampled by the policy itself: the saved parameters (not
+  the evaluator's loaded ones), the scene tokenized on its own, the
+  sampler's steps and candidates as `config.policy` asks, and the key the
+  evaluator documents (`fold_in(seed, index)`, split once per step)."""
+  _, train_config, params = learned[name]
+  tokenizer = tokenize.TokenizerConfig.from_config(train_config.tokenizer)
+  planner = models.make_planner(train_config.planner, tokenizer)
+  steps = config.policy.steps or 1
+  policy = planning.make_policy(
+      planner, checkpoint.generative_config(train_config),
+      planning.PolicyConfig(steps=steps,
+                            num_candidates=config.policy.num_candidates))
+  padding = datatypes.PaddingConfig(
+      max_num_objects=config.data.max_num_objects,
+      max_num_roadgraph_points=config.data.max_num_roadgraph_points)
+  scenario = list(reader.read_scenarios(config.data.path,
+                                        padding=padding))[index]
+  sim_config = sim_config_from(config.sim.to_dict())
+  observation = tokenize.tokenize(env.reset(scenario, sim_config),
+                                  tokenize.build_static(scenario, tokenizer),
+                                  tokenizer)
+  key = jax.random.split(jax.random.fold_in(
+      jax.random.PRNGKey(config.seed), index), sim_config.num_steps)[0]
+  action = jax.jit(policy)(params, observation, key)
+  return np.asarray(action.info['candidates']), np.asarray(
+      action.info['plan'])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('name', list(CASES))
 def test_every_policy_name_drives_full_episodes(name, records, checkpoints,
-                                                tmp_path):
-  summary = evaluate.evaluate(_config(tmp_path, records, name, checkpoints))
+                                                learned, tmp_path):
+  config = _config(tmp_path, records, name, checkpoints)
+  config.save_trajectories = True
+  summary = evaluate.evaluate(config)
   assert summary['num_scenarios'] == 2 and summary['policy'] == name
   rows = [json.loads(line) for line in
           (tmp_path / name / 'per_scenario.jsonl').read_text().splitlines()]
@@ -85,6 +142,27 @@ def test_every_policy_name_drives_full_episodes(name, records, checkpoints,
       assert len(values) == 81, metric
       assert all(v is None or np.isfinite(v) for v in values), metric
   assert all(np.isfinite(summary['all'][k]) for k in ('OR', 'CR', 'PR'))
+  if name not in learned:
+    return
+  # The evaluator's first action in each scene is the policy's own sample
+  # with the checkpoint's weights on that scene and key: wrong or stale
+  # weights, another scene's tokens, or ignored sampler steps or candidate
+  # counts all change it.
+  first_plans = []
+  for row in rows:
+    saved = np.load(tmp_path / name / 'trajectories' /
+                    f'{row["scenario_id"]}.npz')
+    candidates, plan = _first_step_plans(config, name, learned,
+                                         row['index'])
+    assert saved['plans_candidates'][0].shape == candidates.shape == (
+        config.policy.num_candidates, CASES[name][2], 2)
+    np.testing.assert_allclose(saved['plans_candidates'][0], candidates,
+                               rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(saved['plans_plan'][0], plan, rtol=1e-4,
+                               atol=1e-4)
+    first_plans.append(plan)
+  # The two scenes get different plans (the weights read the scene).
+  assert np.abs(first_plans[0] - first_plans[1]).max() > 1e-3
 
 
 def test_the_reproduction_json_has_every_field(records, checkpoints,
@@ -120,6 +198,20 @@ def test_the_reproduction_json_has_every_field(records, checkpoints,
       assert set(stats) == {'mean', 'std', 'values'}
       assert len(stats['values']) == 2
       assert stats['mean'] == pytest.approx(np.mean(stats['values']))
+      # The sample std over seeds (ddof 1), as the table says.
+      assert stats['std'] == pytest.approx(np.std(stats['values'], ddof=1))
+  # Each seed is its own run: the planner's noise differs, so its SDC
+  # drifts from the log differently. (Over these 5 steps the table's
+  # metrics can agree to every digit: progress reads route points.)
+  divergence = []
+  for seed in (0, 1):
+    rows = (tmp_path / 'consistency_1step' / f'seed_{seed}' /
+            'per_scenario.jsonl').read_text().splitlines()
+    divergence.append([json.loads(r)['steps']['log_divergence']
+                       for r in rows])
+  assert divergence[0] != divergence[1]
+  cv = written['methods']['constant_velocity']['all']['PR']
+  assert len(cv['values']) == 1 and cv['std'] == 0.0
   table = (tmp_path / 'reproduce.md').read_text()
   assert '| paper_consistency_1step | paper | - | not run' in table
   assert ' ± ' in table
