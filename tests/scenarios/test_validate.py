@@ -108,7 +108,7 @@ def test_a_turn_tighter_than_the_limit_is_infeasible():
   assert verdict.metric_infeasible_steps == datatypes.NUM_FRAMES - 1
 
 
-def _boxes(traj, i, t):
+def _box_polygon(traj, i, t):
   """shapely polygon of object `i`'s box at frame `t`."""
   x, y, yaw = traj.x[i, t], traj.y[i, t], traj.yaw[i, t]
   half_l, half_w = traj.length[i, t] / 2, traj.width[i, t] / 2
@@ -122,24 +122,24 @@ def sdc_gaps(scenario) -> np.ndarray:
   """`[T]` the smallest distance between the SDC's box and any other valid
   object's box per frame (inf where no other object is valid); 0 where
   they touch or overlap, and then minus the overlap area."""
-  traj = jax_free(scenario.log_trajectory)
+  traj = _as_numpy(scenario.log_trajectory)
   sdc = int(np.argmax(np.asarray(scenario.object_metadata.is_sdc)))
   gaps = np.full(traj.x.shape[1], np.inf)
   for t in range(traj.x.shape[1]):
     if not traj.valid[sdc, t]:
       continue
-    mine = _boxes(traj, sdc, t)
+    mine = _box_polygon(traj, sdc, t)
     for i in np.nonzero(traj.valid[:, t])[0]:
       if i == sdc:
         continue
-      other = _boxes(traj, i, t)
+      other = _box_polygon(traj, i, t)
       area = mine.intersection(other).area
       gap = -area if area > 0 else mine.distance(other)
       gaps[t] = min(gaps[t], gap)
   return gaps
 
 
-def jax_free(traj):
+def _as_numpy(traj):
   return datatypes.Trajectory(**{
       f: np.asarray(getattr(traj, f), np.float64 if f != 'valid' else bool)
       for f in ('x', 'y', 'z', 'vel_x', 'vel_y', 'yaw', 'valid',
