@@ -217,6 +217,23 @@ def test_the_reproduction_json_has_every_field(records, checkpoints,
   assert ' ± ' in table
 
 
+def test_the_reproduction_std_is_the_sample_std_over_seeds():
+  """Over these tests' 5-step runs the table's metrics agree between seeds
+  (a spread of 0), so the std is checked on summaries with a spread."""
+  def summary(value):
+    return {group: {k: value for k in reproduce.METRICS}
+            for group in ('all', 'intention_mean')}
+  stats = reproduce.aggregate([summary(10.0), summary(20.0), summary(60.0)])
+  for group in ('all', 'intention_mean'):
+    for metric in reproduce.METRICS:
+      # mean 30, deviations -20, -10, 30: sqrt(1400 / 2).
+      cell = stats[group][metric]
+      assert cell['values'] == [10.0, 20.0, 60.0]
+      assert cell['mean'] == pytest.approx(30.0)
+      assert cell['std'] == pytest.approx(np.sqrt(700.0))
+  assert reproduce.aggregate([summary(5.0)])['all']['OR']['std'] == 0.0
+
+
 @pytest.mark.slow
 # imageio-ffmpeg starts ffmpeg by fork/exec, which JAX warns about.
 @pytest.mark.filterwarnings('ignore:os.fork')
