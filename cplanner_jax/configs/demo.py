@@ -40,10 +40,11 @@ from cplanner_jax.configs import training
 # 0; about 10 minutes with 2 workers at 6-8 scenarios a second).
 TRAIN_SCENARIOS = 4000
 TRAIN_PATH = 'data_cache/suite/train_4000/train.tfrecord*'
-# Sized from a step of 64 x 4 samples, half perturbed, measured at 4.6 times
-# the former demo's step of 16 x 4 (one run, shared cores), which took 63 ms
-# on 2 idle cores: about 0.29 s a step, 350 s for the steps, plus about 4
-# minutes of dataset build, compilation and 4 validations of 200 scenarios.
+# One frame per scenario: 64 x 4 samples ran at 126 samples/s beside the
+# test suite here (2 s a step, 40 minutes for the run), so a step takes 64
+# scenarios x 1 frame, four times the scenarios per sample of 4 frames.
+# Plus about 5 minutes of dataset build (first run), compilation and 4
+# validations of 200 scenarios.
 DEMO_STEPS = 1200
 
 
@@ -54,7 +55,7 @@ def get_config(kind: str = 'consistency'):
   config.planner.encoder.max_tokens = 64
   config.data.train_path = TRAIN_PATH
   config.batch_size = 64
-  config.data.frames_per_scenario = 4
+  config.data.frames_per_scenario = 1
   config.num_train_steps = DEMO_STEPS
   config.eval_every = DEMO_STEPS // 4
   config.checkpoint_every = DEMO_STEPS // 8

@@ -32,8 +32,8 @@ import ml_collections
 from cplanner_jax.configs import evaluate
 
 # The common budget of the demo-size rows (configs/demo.py).
-DEMO_BUDGET = ('small, configs/demo.py: 1,200 steps x 64 scenarios x 4 '
-               'frames of 4,000, half perturbed (2 CPU cores)')
+DEMO_BUDGET = ('small, configs/demo.py: 1,200 steps x 64 scenarios x 1 '
+               'frame of 4,000, half perturbed (2 CPU cores)')
 # Training runs per learned demo-size row (`--config.seed`).
 TRAINING_SEEDS = (0, 1, 2)
 PAPER_BUDGET = 'paper size, 20 epochs x 256 (accelerator)'
