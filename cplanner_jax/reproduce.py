@@ -200,7 +200,7 @@ def verdicts(result: dict, metrics=('OR', 'CR', 'PR')) -> dict:
           if row['status'] == 'run' and row['size'] != 'reference'}
   out = {}
   for k in metrics:
-    if not rows:
+    if len(rows) < 2:  # nothing to compare with
       break
     sign = 1.0 if k in _LOWER_IS_BETTER else -1.0
     best = min(rows, key=lambda n: sign * rows[n]['all'][k]['mean'])

@@ -14,6 +14,8 @@ from cplanner_jax.planning import checkpoint
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DEMO = ROOT / 'checkpoints' / 'demo'
+# The committed demo's one kept step (its best/ holds one).
+STEP = next((DEMO / 'best').iterdir()).name
 
 
 def _damaged_copy(tmp_path: pathlib.Path, relative: str) -> pathlib.Path:
@@ -30,14 +32,14 @@ def _damaged_copy(tmp_path: pathlib.Path, relative: str) -> pathlib.Path:
 
 def test_a_damaged_checkpoint_names_the_step_the_file_and_what_to_do(
     tmp_path):
-  workdir = _damaged_copy(tmp_path, 'best/1000/ema/_sharding')
+  workdir = _damaged_copy(tmp_path, f'best/{STEP}/ema/_sharding')
   with pytest.raises(checkpoint.CheckpointRestoreError) as error:
     checkpoint.load_planner(workdir, 'config.policy.checkpoint')
   message = str(error.value)
-  step_dir = workdir / 'best' / '1000'
+  step_dir = workdir / 'best' / STEP
   assert message.startswith(f'checkpoint {step_dir} cannot be restored: '
                             f'the file {step_dir}/ema/_sharding is damaged')
-  assert f'Steps on disk in {workdir}/best: [1000]' in message
+  assert f'Steps on disk in {workdir}/best: [{STEP}]' in message
   assert (f"config.policy.checkpoint='{workdir}' has no other step: restore "
           'the workdir from a copy') in message
   assert 'retrain it' in message
@@ -46,10 +48,10 @@ def test_a_damaged_checkpoint_names_the_step_the_file_and_what_to_do(
 
 
 def test_a_damaged_best_step_points_at_the_last_checkpoint(tmp_path):
-  workdir = _damaged_copy(tmp_path, 'best/1000/ema/_sharding')
-  shutil.copytree(workdir / 'best' / '1000', workdir / 'checkpoints' / '750')
+  workdir = _damaged_copy(tmp_path, f'best/{STEP}/ema/_sharding')
+  shutil.copytree(workdir / 'best' / STEP, workdir / 'checkpoints' / '750')
   with pytest.raises(checkpoint.CheckpointRestoreError,
-                     match=r"Move .*best/1000 out of .*best and "
+                     match=rf"Move .*best/{STEP} out of .*best and "
                            r"checkpoint='.*' loads step 750 of "
                            r'.*checkpoints'):
     checkpoint.load_planner(workdir)

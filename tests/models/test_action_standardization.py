@@ -107,14 +107,25 @@ def test_moments_floor_a_constant_dimension_and_refuse_no_data():
     action_statistics.moments(np.zeros((0, 3)))
 
 
-def test_the_committed_checkpoints_keep_the_range_encoding():
-  # Their config.json predates standardisation: same encoding as when they
-  # were trained (their actions are unchanged bit for bit).
-  import json
-  import pathlib
+def test_a_config_from_before_standardisation_keeps_the_range_encoding():
+  # A config.json written before standardisation has no such fields: it
+  # reads back as the range encoding it was trained with.
+  from cplanner_jax.configs import planner as planner_config  # pylint: disable=g-import-not-at-top
+  action = planner_config.get_config('small').action.to_dict()
+  for field in ('standardize', 'mean', 'std'):
+    action.pop(field, None)
+  assert actions.ActionSpace.from_config(action) == RANGES
+
+
+def test_the_committed_checkpoints_carry_their_fitted_statistics():
+  import json  # pylint: disable=g-import-not-at-top
+  import pathlib  # pylint: disable=g-import-not-at-top
   root = pathlib.Path(__file__).resolve().parents[2] / 'checkpoints'
   for name in ('demo', 'demo_mlp'):
     config = json.loads((root / name / 'config.json').read_text())
-    assert 'standardize' not in config['planner']['action'], name
-    assert actions.ActionSpace.from_config(
-        config['planner']['action']) == RANGES
+    action = config['planner']['action']
+    assert action['standardize'], name
+    space = actions.ActionSpace.from_config(action)
+    assert space != RANGES, name
+    assert len(action['mean']) == 3 and len(action['std']) == 3, name
+    assert all(s > 0 for s in action['std']), name

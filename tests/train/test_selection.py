@@ -94,21 +94,36 @@ def test_a_config_from_before_the_check_is_not_refused(tmp_path):
   trainer_lib.check_config(config)
 
 
+def test_a_config_from_before_the_recipe_keeps_its_samples():
+  """A config.json written before aggregation, the correction and the
+  reported splits (fields absent, perturbation off as it then was) reads as
+  log replay with no aggregation, and is not refused."""
+  import ml_collections  # pylint: disable=g-import-not-at-top
+  from cplanner_jax.configs import demo  # pylint: disable=g-import-not-at-top
+  legacy = demo.get_config().to_dict()
+  for field in ('aggregation', 'correction_steps'):
+    del legacy['data'][field]
+  del legacy['data']['perturbation']['drift_steps']
+  del legacy['validation']['reported_paths']
+  legacy['data']['perturbation']['probability'] = 0.0
+  config = ml_collections.ConfigDict(legacy)
+  samples = trainer_lib.sample_config(config)
+  assert samples.perturbation.probability == 0.0
+  assert samples.aggregation.frames == 0
+  trainer_lib.check_selection(config)
+
+
 @pytest.mark.parametrize('name', ['demo', 'demo_mlp'])
-def test_committed_configs_keep_their_samples_and_selection(name):
-  """The committed checkpoints' config.json predate aggregation, the
-  correction and the reported splits: they read as log replay, no
-  aggregation, and are not refused."""
+def test_the_committed_checkpoints_were_trained_by_the_recipe(name):
+  """Perturbed starts on, selected on the held-out split, never on a
+  reported one."""
   import pathlib  # pylint: disable=g-import-not-at-top
   import ml_collections  # pylint: disable=g-import-not-at-top
   root = pathlib.Path(__file__).resolve().parents[2]
   config = ml_collections.ConfigDict(json.loads(
       (root / 'checkpoints' / name / 'config.json').read_text()))
-  assert 'aggregation' not in config.data
-  assert 'reported_paths' not in config.validation
-  samples = trainer_lib.sample_config(config)
-  assert samples.perturbation.probability == 0.0
-  assert samples.aggregation.frames == 0
+  assert trainer_lib.sample_config(config).perturbation.probability > 0
+  assert config.validation.path == training.SELECTION_PATH
   trainer_lib.check_selection(config)
 
 
