@@ -104,3 +104,9 @@ def test_a_checkpoint_without_its_seed_placeholder_is_an_error():
                                     training_seeds=(0, 1))
   with pytest.raises(ValueError, match='training_seed'):
     reproduce.training_runs(method)
+
+
+def test_a_row_of_one_training_run_gets_no_verdict(result):
+  rows = result[0]['methods']
+  one_run = dict(rows['b'], per_training_seed=rows['b']['per_training_seed'][:1])
+  assert reproduce.verdicts({'methods': {'a': rows['a'], 'b': one_run}}) == {}
