@@ -34,6 +34,8 @@ from cplanner_jax.configs import evaluate
 # The common budget of the demo-size rows (configs/demo.py).
 DEMO_BUDGET = ('small, configs/demo.py: 1,200 steps x 64 scenarios x 1 '
                'frame of 4,000, half perturbed (2 CPU cores)')
+# The reported split (owned here; training refuses to select on it).
+DATA_PATH = 'data_cache/suite/validation_500/validation.tfrecord*'
 # Training runs per learned demo-size row (`--config.seed`).
 TRAINING_SEEDS = (0, 1, 2)
 PAPER_BUDGET = 'paper size, 20 epochs x 256 (accelerator)'
@@ -60,7 +62,7 @@ def _method(policy: str, checkpoint: str = '', steps=None,
 def get_config() -> ml_collections.ConfigDict:
   config = evaluate.get_config()
   # The generated validation split of the docstring; any WOMD path works.
-  config.data.path = 'data_cache/suite/validation_500/validation.tfrecord*'
+  config.data.path = DATA_PATH
   config.data.max_scenarios = 500
   config.seeds = (0, 1, 2)
   # Deterministic policies give the same rows at every seed: run once.

@@ -46,7 +46,7 @@ def suite_split_path(split: str, name: str = '') -> str:
 SELECTION_SEED = 100
 SELECTION_SCENARIOS = 200
 SELECTION_PATH = suite_split_path('validation', 'selection')
-REPORTED_PATHS = (reproduce_config.get_config().data.path,
+REPORTED_PATHS = (reproduce_config.DATA_PATH,
                   'out/demo/validation/validation.tfrecord*',
                   suite_split_path('validation'))
 
