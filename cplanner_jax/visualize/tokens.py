@@ -1,7 +1,7 @@
 """Token rectangles over the map, in the ego frame.
 
     python -m cplanner_jax.visualize.tokens \
-        ../shared/data/womd/motion_data_one_example.tfrecord \
+        WOMD_EXAMPLE.tfrecord \
         --out docs/tokens_real_scenario.png [--timestep 10] [--layout default]
 
 draws, for one scenario at one logged frame (the log replayed up to it):
