@@ -136,7 +136,7 @@ def _occupancy(road_map) -> agents_lib.Occupancy:
   """Spawn bookkeeping along each lane of the map's chains (a lane split
   into segments at junctions) as one line."""
   chains = {}
-  for lane, chain in road_map.info['chains'].items():
+  for lane, chain in road_map.anchors.chains.items():
     offset = 0.0
     for seg in chain:
       if seg == lane:
@@ -147,7 +147,7 @@ def _occupancy(road_map) -> agents_lib.Occupancy:
 
 
 def _corridor_background(rng, road_map, agents, occ, speed, density):
-  corridor = road_map.info['corridor']
+  corridor = road_map.anchors.corridor
   lanes = [l for segs in corridor.fwd + corridor.bwd for _, _, l in segs]
   outer = [l for _, _, l in corridor.fwd[-1]]
   if corridor.bwd:
@@ -155,7 +155,7 @@ def _corridor_background(rng, road_map, agents, occ, speed, density):
   # Cyclists keep to the bike lanes where there are some.
   agents_lib.spawn_background(rng, road_map, agents, occ, lanes,
                               density=density, speed=speed,
-                              cyclist_lanes=() if road_map.info['bike']
+                              cyclist_lanes=() if road_map.anchors.bike_lanes
                               else outer)
   _side_street_traffic(rng, road_map, agents)
   # The corridor's start is in view behind the SDC: traffic keeps coming.
@@ -163,11 +163,11 @@ def _corridor_background(rng, road_map, agents, occ, speed, density):
                             [segs[0][2] for segs in corridor.fwd],
                             density=density, speed=speed,
                             horizon=NUM_STEPS * traffic.DT)
-  for lane_id in road_map.info['bike']:
+  for lane_id in road_map.anchors.bike_lanes:
     _cyclists(rng, road_map, agents, lane_id)
   ref = corridor.ref
-  right, left = road_map.info['edges_offsets']
-  for side, (has, lateral) in enumerate(road_map.info['parking']):
+  right, left = road_map.anchors.edge_offsets
+  for side, (has, lateral) in enumerate(road_map.anchors.parking):
     if has:
       agents_lib.spawn_parked(rng, agents, ref, lateral,
                               (0.0, polyline.arc_length(ref)[-1]),
@@ -203,7 +203,7 @@ def _clear_crossing_turns(road_map, agents):
 def _clear_mouths(road_map, agents):
   """Nothing parks or stands in a side street's or a driveway's mouth."""
   mouths = shapely.union_all([st.mouth for st in
-                              road_map.info['side_streets']])
+                              road_map.anchors.side_streets])
   agents[:] = [a for a in agents if a.role != 'parked' or
                not shapely.intersects(mouths, shapely.Point(a.xy))]
 
@@ -221,7 +221,7 @@ def _side_street_traffic(rng, road_map, agents):
   out across the main road is the junction families' decision, timed
   there; here it would reach the SDC's history differently per mode, and
   IDM agents (which never yield) would pull out into the SDC."""
-  for st in road_map.info['side_streets']:
+  for st in road_map.anchors.side_streets:
     if st.kind != 'street':
       continue
     if st.parking:
@@ -305,7 +305,7 @@ def _sdc(rng, route, s0, v0, v_desired, **kw):
 
 
 def _corridor_sdc_setup(rng, road_map, speed, lane_index):
-  corridor = road_map.info['corridor']
+  corridor = road_map.anchors.corridor
   segs = corridor.fwd[lane_index]
   route = _corridor_route(road_map, segs)
   s0 = float(rng.uniform(35.0, 60.0))
@@ -367,7 +367,7 @@ def _queue_ahead(rng, route, sdc, speed, agents, occ, hesitation):
 def cruise(rng, mode):
   road_map, speed = _corridor_common(rng)
   agents, occ = [], _occupancy(road_map)
-  corridor = road_map.info['corridor']
+  corridor = road_map.anchors.corridor
   lane = int(rng.integers(len(corridor.fwd)))
   route, s0, v0 = _corridor_sdc_setup(rng, road_map, speed, lane)
   queued = bool(rng.random() < CRUISE_QUEUED)
@@ -396,7 +396,7 @@ def _multi_lane_start(rng):
   from `rng` come in one fixed order, so each family's scene is unchanged.
   """
   road_map, speed = _corridor_common(rng, n_fwd_range=(2, 3))
-  lanes = road_map.info['corridor'].fwd
+  lanes = road_map.anchors.corridor.fwd
   lane = int(rng.integers(len(lanes)))
   other = lane + 1 if lane + 1 < len(lanes) else lane - 1
   route, s0, v0 = _corridor_sdc_setup(rng, road_map, speed, lane)
@@ -540,12 +540,12 @@ def merge(rng, mode, freeway=False):
     road_map, speed = _corridor_common(rng, n_fwd_range=(1, 2), merge=True,
                                        curved=False)
   agents, occ = [], _occupancy(road_map)
-  info = road_map.info['merge']
-  corridor = road_map.info['corridor']
+  drop = road_map.anchors.lane_drop
+  corridor = road_map.anchors.corridor
   target_segs = corridor.fwd[-2]
-  route = traffic.route_from_lanes(road_map.lanes, [info['drop_lane'],
-                                                    info['target_lane']])
-  merge_s = road_map.lanes[info['drop_lane']].s[info['start']]
+  route = traffic.route_from_lanes(road_map.lanes, [drop.drop_lane,
+                                                    drop.target_lane])
+  merge_s = road_map.lanes[drop.drop_lane].s[drop.start]
   v0 = float(speed * rng.uniform(0.7, 0.9))
   # At the current frame the SDC is still 2-5 s from the taper (on a
   # freeway 1.5-3.5 s, the taper being longer), free to merge ahead of or
@@ -566,12 +566,12 @@ def merge(rng, mode, freeway=False):
     # The SDC leads on the ramp: a ramp car ahead that found no gap at
     # speed would stand at the taper's end, and hold the SDC there too.
     agents[:] = [a for a in agents if a.role != 'background' or
-                 a.route is None or a.route.lane1[0] != info['drop_lane'] or
+                 a.route is None or a.route.lane1[0] != drop.drop_lane or
                  a.s0 < sdc.s0]
   maps.finalize(road_map)
   interest = []
-  upstream = [seg for seg in target_segs if seg[1] == info['end']][0][2]
-  conflict = [c for c in road_map.conflicts if c.lane_a == info['drop_lane']
+  upstream = [seg for seg in target_segs if seg[1] == drop.end][0][2]
+  conflict = [c for c in road_map.conflicts if c.lane_a == drop.drop_lane
               and c.lane_b == upstream]
   if conflict:
     _place_timed_key(rng, road_map, agents, conflict[0], main_route, speed,
@@ -590,14 +590,14 @@ def u_turn(rng, mode):
   road_map, speed = _corridor_common(rng, n_fwd_range=(1, 2), uturn=True,
                                      median=True, n_bwd=2, curved=False)
   agents, occ = [], _occupancy(road_map)
-  info = road_map.info['uturn']
-  corridor = road_map.info['corridor']
+  opening = road_map.anchors.uturn
+  corridor = road_map.anchors.corridor
   lanes = road_map.lanes
   before_lanes = _seq(corridor.fwd[0])
-  before = before_lanes[:before_lanes.index(info['from_lane']) + 1]
+  before = before_lanes[:before_lanes.index(opening.from_lane) + 1]
   after_lanes = _seq(corridor.bwd[-1])
-  after = after_lanes[after_lanes.index(info['to_lane']):]
-  route = traffic.route_from_lanes(lanes, before + [info['lane']] + after)
+  after = after_lanes[after_lanes.index(opening.to_lane):]
+  route = traffic.route_from_lanes(lanes, before + [opening.lane] + after)
   u_s = sum(lanes[l].length for l in before)
   v0 = float(rng.uniform(6.0, 10.0))
   # At the current frame (3 s in) the SDC is ~1-3 s from the opening, so
@@ -610,11 +610,11 @@ def u_turn(rng, mode):
   _corridor_background(rng, road_map, agents, occ, speed,
                        density=float(rng.uniform(2.0, 4.0)))
   maps.finalize(road_map)
-  neutral = _clear_conflict_stream(road_map, agents, [info['lane']],
+  neutral = _clear_conflict_stream(road_map, agents, [opening.lane],
                                    NUM_STEPS - CURRENT_STEP)
   inner_b = _corridor_route(road_map, corridor.bwd[0])
   inner_lanes = set(_seq(corridor.bwd[0]))
-  conflict = [c for c in road_map.conflicts if c.lane_a == info['lane'] and
+  conflict = [c for c in road_map.conflicts if c.lane_a == opening.lane and
               c.lane_b in inner_lanes]
   interest = []
   if conflict:
@@ -634,12 +634,12 @@ def crosswalk(rng, mode):
                                      crosswalk=True)
   maps.finalize(road_map)
   agents, occ = [], _occupancy(road_map)
-  corridor = road_map.info['corridor']
-  info = road_map.info['crosswalk']
+  corridor = road_map.anchors.corridor
+  zebra = road_map.anchors.crosswalk
   lane_index = int(rng.integers(len(corridor.fwd)))
   segs = corridor.fwd[lane_index]
   route = _corridor_route(road_map, segs)
-  station_s = _lane_s_at(road_map, segs, info['station'])
+  station_s = _lane_s_at(road_map, segs, zebra.station)
   v0 = float(speed * rng.uniform(0.75, 1.0))
   # The SDC reaches the crossing 3-5 s after the current frame: a yield
   # brakes at ~1.5 m/s^2, not hard.
@@ -651,7 +651,7 @@ def crosswalk(rng, mode):
   agents.append(sdc)
   # Nothing ahead of the SDC in its lane hides the decision.
   _register(occ, route, s0, sdc, back=12.0, front=station_s - s0 + 30.0)
-  walk = info['walk'][0]
+  walk = zebra.walk[0]
   peds = [agents_lib.pedestrian(rng, agents_lib.walk_route(
       road_map, walk, before=float(rng.uniform(0.5, 2.0))),
                                 float(rng.uniform(0.0, 1.0)))
@@ -660,7 +660,7 @@ def crosswalk(rng, mode):
   _corridor_background(rng, road_map, agents, occ, speed,
                        density=float(rng.uniform(3.0, 7.0)))
   # No car parks on the crossing or just before it.
-  centre = corridor.ref[info['station']]
+  centre = corridor.ref[zebra.station]
   agents[:] = [a for a in agents if a.role != 'parked' or a.kind ==
                'pedestrian' or np.linalg.norm(a.xy - centre) > 9.0]
   interest = [i for i, a in enumerate(agents) if any(a is p for p in peds)]
@@ -687,8 +687,8 @@ def _nudged(route: traffic.Route, s_from: float, s_to: float,
   """`route` shifted `offset` m to its left over [s_from, s_to], with
   smoothstep ramps of `NUDGE_RAMP` either side; lane membership is kept
   (the SDC stays in its lane, the nudge only leans past an obstacle)."""
-  up = maps._smoothstep((route.s - (s_from - NUDGE_RAMP)) / NUDGE_RAMP)
-  down = maps._smoothstep(((s_to + NUDGE_RAMP) - route.s) / NUDGE_RAMP)
+  up = maps.smoothstep((route.s - (s_from - NUDGE_RAMP)) / NUDGE_RAMP)
+  down = maps.smoothstep(((s_to + NUDGE_RAMP) - route.s) / NUDGE_RAMP)
   lateral = offset * np.minimum(up, down)
   normal = np.stack([-np.sin(route.heading), np.cos(route.heading)], -1)
   return traffic.Route(route.xy + lateral[:, None] * normal, route.lane1,
@@ -704,7 +704,7 @@ def parked_street(rng, mode):
       rng, n_fwd_range=(1, 1), n_bwd=1, median=False, parking=(True, True),
       lane_width=(3.3, 3.6), speed=float(rng.uniform(7.0, 10.0)), bike=False)
   agents, occ = [], _occupancy(road_map)
-  corridor = road_map.info['corridor']
+  corridor = road_map.anchors.corridor
   w = corridor.lane_width
   route = _corridor_route(road_map, corridor.fwd[0])
   v0 = float(speed * rng.uniform(0.7, 1.0))
@@ -790,33 +790,34 @@ def _intersection_background(rng, road_map, agents, occ, speed, density,
                              quiet_walks=()):
   """Traffic, parked cars and pedestrians; no pedestrians start on the
   walkways in `quiet_walks` (the SDC's key conflict must be the car)."""
-  info = road_map.info
-  chains = info['chains']
-  lanes = [l for k in info['arms'] for end in info['inbound'][k] +
-           info['outbound'][k] for l in chains[end]]
-  outer = [l for k in info['arms'] for l in chains[info['inbound'][k][-1]]]
+  info = road_map.anchors
+  chains = info.chains
+  lanes = [l for k in info.arms for end in info.inbound[k] +
+           info.outbound[k] for l in chains[end]]
+  outer = [l for k in info.arms for l in chains[info.inbound[k][-1]]]
   agents_lib.spawn_background(rng, road_map, agents, occ, lanes,
                               density=density, speed=speed,
                               cyclist_lanes=outer)
   # Arrivals at the arms' ends, which are in view: queues build at lights.
   agents_lib.spawn_entering(rng, road_map, agents,
-                            [chains[l][0] for k in info['arms'] for l in
-                             info['inbound'][k]],
+                            [chains[l][0] for k in info.arms for l in
+                             info.inbound[k]],
                             density=density, speed=speed,
                             horizon=NUM_STEPS * traffic.DT)
   _side_street_traffic(rng, road_map, agents)
-  for k, (u, n, lat_in, lat_out, d0, d1) in info['parking'].items():
-    line = np.stack([u * d0, u * d1])
+  for strips in info.parking.values():
+    line = np.stack([strips.u * strips.start, strips.u * strips.end])
     line = polyline.resample(line, 0.5)
     fill = float(rng.uniform(0.5, 0.9))
-    agents_lib.spawn_parked(rng, agents, line, lat_in, (0.0, d1 - d0),
+    reach = (0.0, strips.end - strips.start)
+    agents_lib.spawn_parked(rng, agents, line, strips.inbound, reach,
                             heading_sign=-1.0, fill=fill)
-    agents_lib.spawn_parked(rng, agents, line, lat_out, (0.0, d1 - d0),
+    agents_lib.spawn_parked(rng, agents, line, strips.outbound, reach,
                             heading_sign=1.0, fill=fill)
   # Pedestrians waiting at or on crosswalks, and walking along sidewalks.
-  max_peds = 3 if info['signalled'] else 2
-  for k in info['arms']:
-    for walk in info['walk'][k]:
+  max_peds = 3 if info.signalled else 2
+  for k in info.arms:
+    for walk in info.walk[k]:
       count = int(rng.integers(0, max_peds))
       if walk in quiet_walks:
         continue
@@ -827,9 +828,9 @@ def _intersection_background(rng, road_map, agents, occ, speed, density,
                                             float(rng.uniform(0.0, 0.8))))
     u = np.array([np.cos(k * np.pi / 2), np.sin(k * np.pi / 2)])
     n = np.array([-u[1], u[0]])
-    length = info['spec'][k]['length']
-    for lat in (info['half_in'][k] + 2.0, -(info['half_out'][k] + 2.0)):
-      line = polyline.resample(np.stack([u * (info['stop_dist'] - 2) + lat * n,
+    length = info.spec[k].length
+    for lat in (info.half_in[k] + 2.0, -(info.half_out[k] + 2.0)):
+      line = polyline.resample(np.stack([u * (info.stop_dist - 2) + lat * n,
                                          u * length + lat * n]), 0.5)
       agents_lib.sidewalk_walkers(rng, agents, line, int(rng.integers(0, 5)))
   _clear_mouths(road_map, agents)
@@ -991,14 +992,14 @@ def _place_stopping_key(rng, road_map, agents, interest, *, arm, turn,
   src, conn = _connector(road_map, arm, turn)
   neutral = _neutral_rollout(road_map, agents)
   sdc_stop = _stop_step(neutral, sdc, 0, ranges[src][0] + lanes[src].length)
-  through = [c for (k, t, s), c in road_map.info['connectors'].items()
+  through = [c for (k, t, s), c in road_map.anchors.connectors.items()
              if k == key_arm and t == 'straight']
   conflict = [c for c in road_map.conflicts if c.lane_a == conn and
               c.lane_b in through]
   if sdc_stop is None or not conflict:
     return
   kc = conflict[0].lane_b
-  ksrc = [s for (k, t, s), c in road_map.info['connectors'].items()
+  ksrc = [s for (k, t, s), c in road_map.anchors.connectors.items()
           if c == kc][0]
   key_route = _junction_route(road_map, [ksrc, kc, lanes[kc].successors[0]])
   speed = float(lanes[ksrc].speed_limit)
@@ -1033,7 +1034,7 @@ def _junction_route(road_map, lane_ids):
   """The route along `lane_ids` (an inbound segment, a connector, an
   outbound segment), from the start of the inbound lane's chain of
   segments to the end of the outbound lane's."""
-  chains = road_map.info['chains']
+  chains = road_map.anchors.chains
   first, last = lane_ids[0], lane_ids[-1]
   up, down = chains.get(first, [first]), chains.get(last, [last])
   seq = up[:up.index(first)] + list(lane_ids) + down[down.index(last) + 1:]
@@ -1041,7 +1042,7 @@ def _junction_route(road_map, lane_ids):
 
 
 def _connector(road_map, arm, turn, lane=None):
-  for (k, t, src), cid in road_map.info['connectors'].items():
+  for (k, t, src), cid in road_map.anchors.connectors.items():
     if k == arm and t == turn and (lane is None or src == lane):
       return src, cid
   raise KeyError((arm, turn))
@@ -1058,7 +1059,7 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
   `approach_t_gap`: the SDC's gap acceptance until its decision.
   `switch`: more of the SDC's parameters its decision changes."""
   maps.finalize(road_map)
-  info = road_map.info
+  info = road_map.anchors
   lanes = road_map.lanes
   agents, occ = [], _occupancy(road_map)
   src, conn = _connector(road_map, arm, turn)
@@ -1068,7 +1069,7 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
     v0 = float(rng.uniform(5.0, 9.0))
     # At the current frame (3 s in) the SDC is ~1-3 s from its stop line
     # (green), or has about come to rest at its stop sign.
-    d_stop = (v0 * 3.0 + float(rng.uniform(4.0, 16.0)) if info['signalled']
+    d_stop = (v0 * 3.0 + float(rng.uniform(4.0, 16.0)) if info.signalled
               else v0 * 1.5 + float(rng.uniform(6.0, 12.0)))
     wait_until = None
   else:
@@ -1087,8 +1088,8 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
   # Pedestrians about to cross the SDC's exit arm.
   exit_arm = {'left': (arm + 3) % 4, 'right': (arm + 1) % 4,
               'straight': (arm + 2) % 4}[turn]
-  if info['signalled']:
-    walks = info['walk'][exit_arm]
+  if info.signalled:
+    walks = info.walk[exit_arm]
     # The key pedestrians walk from the kerb by the SDC's exit lane (walk 0
     # starts on the outbound side); their run-up is timed below.
     rng.integers(2)
@@ -1102,13 +1103,13 @@ def _junction_turn(rng, road_map, mode, *, arm, turn, key_arm, key_turn,
     key_walk = w
   # The SDC's crosswalks carry only the key pedestrians (signalled) or none:
   # a stream of background walkers would hold its turn past the log's end.
-  quiet = (info['walk'][exit_arm] if info['signalled'] else
-           info['walk'][exit_arm] + info['walk'][arm])
+  quiet = (info.walk[exit_arm] if info.signalled else
+           info.walk[exit_arm] + info.walk[arm])
   _intersection_background(rng, road_map, agents, occ, speed,
                            density=float(rng.uniform(3.0, 8.0)),
                            quiet_walks=quiet)
   neutral = _clear_conflict_stream(road_map, agents, [conn], clear_steps)
-  if info['signalled']:
+  if info.signalled:
     # Timed on the SDC's arrival without them (on their short run-ups they
     # would hold it at the crosswalk, and its arrival would come late).
     unhindered = _neutral_rollout(road_map, [a for i, a in enumerate(agents)
@@ -1215,16 +1216,16 @@ def _add_timed_key(rng, road_map, agents, conn, src, key_arm, key_turn, speed,
                    interest, neutral=None):
   """Junction families: the key car is the `key_turn` mover from `key_arm`
   whose path conflicts with the SDC's connector `conn`."""
-  info = road_map.info
+  info = road_map.anchors
   lanes = road_map.lanes
-  through = [c for (k, t, s), c in info['connectors'].items()
+  through = [c for (k, t, s), c in info.connectors.items()
              if k == key_arm and t == key_turn]
   conflict = [c for c in road_map.conflicts if c.lane_a == conn and
               c.lane_b in through]
   if not conflict:
     return
   kc = conflict[0].lane_b
-  ksrc = [s for (k, t, s), c in info['connectors'].items() if c == kc][0]
+  ksrc = [s for (k, t, s), c in info.connectors.items() if c == kc][0]
   kroute = _junction_route(road_map, [ksrc, kc, lanes[kc].successors[0]])
   _place_timed_key(rng, road_map, agents, conflict[0], kroute, speed,
                    interest, neutral=neutral)

@@ -68,7 +68,8 @@ def test_lanes_inside_drivable_area_and_bounded(name):
     # Lanes keep half a lane clear of every road edge; junction connectors
     # (which may shift across lanes) at least a car's half width + 0.15 m.
     dist = shapely.distance(shapely.points(lane.xy), edges)
-    connectors = set(road_map.info.get('connectors', {}).values())
+    connectors = (set(road_map.anchors.connectors.values()) if isinstance(
+        road_map.anchors, maps.IntersectionAnchors) else set())
     is_turn = lane.id in connectors or lane.turn != 'straight'
     clearance = 1.15 if is_turn else 1.5
     assert dist.min() > clearance, (lane.id, lane.turn, dist.min())
@@ -80,10 +81,10 @@ def test_median_edges_and_uturn_connector():
   road_map = MAPS['uturn']
   kinds = {k for k, _ in road_map.edges}
   assert kinds == {MapType.ROAD_EDGE_BOUNDARY, MapType.ROAD_EDGE_MEDIAN}
-  uturn = road_map.lanes[road_map.info['uturn']['lane']]
+  uturn = road_map.lanes[road_map.anchors.uturn.lane]
   h = polyline.headings(uturn.xy)
   assert abs(abs(h[-1] - h[0]) - np.pi) < 0.12  # turns around
-  assert road_map.info['uturn']['to_lane'] in uturn.successors
+  assert road_map.anchors.uturn.to_lane in uturn.successors
 
 
 def test_roadgraph_sampling_and_direction():
@@ -117,7 +118,7 @@ def test_traffic_lights_control_roadgraph_lanes():
   states = set(tl.state[tl.valid].tolist())
   assert states <= {4, 5, 6}
   # Conflicting approaches are never green together.
-  arms = road_map.info['inbound']
+  arms = road_map.anchors.inbound
   light_arm = {road_map.lanes[l].light: k for k, ls in arms.items()
                for l in ls}
   go = tl.state == 6
@@ -129,17 +130,17 @@ def test_traffic_lights_control_roadgraph_lanes():
 
 def test_stop_signs_on_stop_controlled_approaches():
   road_map = MAPS['t_stop']
-  stem = road_map.info['stem']
+  stem = road_map.anchors.stem
   assert len(road_map.stop_signs) == 1
-  assert all(road_map.lanes[l].stop_sign for l in road_map.info['inbound'][stem])
-  major = [l for k in road_map.info['inbound'] if k != stem
-           for l in road_map.info['inbound'][k]]
+  assert all(road_map.lanes[l].stop_sign for l in road_map.anchors.inbound[stem])
+  major = [l for k in road_map.anchors.inbound if k != stem
+           for l in road_map.anchors.inbound[k]]
   assert not any(road_map.lanes[l].stop_sign for l in major)
 
 
 def test_conflicts_found_between_crossing_connectors():
   road_map = maps.finalize(MAPS['four_way_signal'])
-  conn = road_map.info['connectors']
+  conn = road_map.anchors.connectors
   left = [c for (k, t, _), c in conn.items() if k == 0 and t == 'left'][0]
   oncoming = [c for (k, t, _), c in conn.items() if k == 2 and
               t == 'straight']
@@ -154,8 +155,8 @@ def test_mid_block_crosswalk_spans_the_road_and_crosses_every_lane():
   road_map = maps.finalize(MAPS['mid_block_crosswalk'])
   (polygon,) = road_map.crosswalks
   assert polygon.shape == (4, 2)
-  walks = road_map.info['crosswalk']['walk']
-  corridor = road_map.info['corridor']
+  walks = road_map.anchors.crosswalk.walk
+  corridor = road_map.anchors.corridor
   lanes = [l for segs in corridor.fwd + corridor.bwd for _, _, l in segs]
   for walk in walks:
     assert road_map.lanes[walk].kind == 'walk'
@@ -175,14 +176,14 @@ def test_side_streets_join_the_lane_graph(name):
   reached by turns from them; medians leave right turns only. The main
   road's lanes split into segments that succeed each other."""
   road_map = MAPS[name]
-  lanes, chains = road_map.lanes, road_map.info['chains']
-  streets = [st for st in road_map.info['side_streets']
+  lanes, chains = road_map.lanes, road_map.anchors.chains
+  streets = [st for st in road_map.anchors.side_streets
              if st.kind == 'street']
   assert streets and any(st.kind == 'driveway'
-                         for st in road_map.info['side_streets'])
+                         for st in road_map.anchors.side_streets)
   assert len(road_map.stop_signs) >= len(streets)
   shapely.prepare(road_map.area)
-  median = road_map.info.get('corridor') is None or any(
+  median = not isinstance(road_map.anchors, maps.CorridorAnchors) or any(
       kind == MapType.ROAD_EDGE_MEDIAN for kind, _ in road_map.edges)
   for st in streets:
     inbound = lanes[st.inbound]

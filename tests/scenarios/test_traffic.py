@@ -13,7 +13,7 @@ def _straight(y, length=200.0, heading=0.0, start=(0.0, 0.0)):
 def _map(lanes):
   road_map = maps.RoadMap(lanes={l.id: l for l in lanes}, lines=[], edges=[],
                           crosswalks=[], stop_signs=[], lights=[], area=None,
-                          info={})
+                          anchors=maps.MapAnchors())
   return maps.finalize(road_map)
 
 
@@ -233,7 +233,7 @@ def _all_way_stop():
 def _straight_through(road_map, arm, line_gap, speed, **kw):
   """A car going straight from `arm`, `line_gap` m before its stop line."""
   (src, conn), = [(s, c) for (k, t, s), c in
-                  road_map.info['connectors'].items()
+                  road_map.anchors.connectors.items()
                   if k == arm and t == 'straight']
   lanes = road_map.lanes
   route = traffic.route_from_lanes(lanes, [src, conn, lanes[conn].successors[0]])
