@@ -1,6 +1,6 @@
 """Generates the embedded scenario suite as sharded WOMD tf.Example records.
 
-    python -m cplanner_jax.data.generate --split train|validation|test \
+    python -m cplanner_jax.scenarios.generate --split train|validation|test \
         --num-scenarios N --seed S --out DIR [--shards K] [--workers W] \
         [--config configs/suite.py] [--overwrite]
 
@@ -9,7 +9,9 @@ i): its generator is seeded from `SeedSequence([version hash, split code,
 seed, i, attempt])`, so splits draw disjoint seed streams, results do not
 depend on the number of workers, and the same arguments give byte-identical
 shards. Its family follows a smooth weighted round robin over the config's
-family mix (exact proportions in every prefix); its mode (the expert's
+family mix (`family_weights`, keyed by the names in
+`families.registry.REGISTRY`; exact proportions in every prefix); its mode
+(the expert's
 decision) is drawn from a separate stream so that it does not perturb the
 scene. Each candidate is validated with the simulator's metrics
 (`validate.py`), and must carry at least `config.min_num_objects` objects; it
@@ -45,8 +47,18 @@ MANIFEST = 'manifest.json'
 
 
 def load_config(path=None):
-  """`get_config()` of a suite config file (default: the package's)."""
-  return config_files.load(path or SUITE_CONFIG)
+  """`get_config()` of a suite config file (default: the package's).
+
+  Raises:
+    FileNotFoundError: no such config.
+    ValueError: it has no `get_config()`, or its `family_weights` name an
+      unregistered family or a weight below 0 (naming the file and field).
+  """
+  config = config_files.load(path or SUITE_CONFIG)
+  where = os.fspath(path) if path else f'cplanner_jax/configs/{SUITE_CONFIG}.py'
+  families.check_weights(dict(config.family_weights),
+                         source=f'suite config {where}')
+  return config
 
 
 def _version_word(version: str) -> int:
@@ -54,13 +66,12 @@ def _version_word(version: str) -> int:
 
 
 def family_schedule(weights: dict, num: int) -> list[str]:
-  """Smooth weighted round robin: deterministic, proportional prefixes."""
+  """Smooth weighted round robin: deterministic, proportional prefixes.
+
+  The families take turns in registry order (`families.FAMILIES`).
+  """
+  families.check_weights(weights)
   names = [f for f in families.FAMILIES if weights.get(f, 0) > 0]
-  unknown = set(weights) - set(families.FAMILIES)
-  if unknown:
-    raise ValueError(f'unknown families in family_weights: {sorted(unknown)}')
-  if not names:
-    raise ValueError('family_weights gives no family a positive weight')
   w = np.array([float(weights[f]) for f in names])
   current = np.zeros(len(names))
   out = []
@@ -81,22 +92,15 @@ def scenario_rngs(version: str, split: str, seed: int, index: int,
   return scene, mode
 
 
-FAMILY_CODES = {'unprotected_left': 'ul', 'right_turn': 'rt', 'u_turn': 'ut',
-                'lead_brake': 'lb', 'cut_in': 'ci', 'merge': 'mg',
-                'pass_stopped': 'ps', 'cruise': 'cr', 'stop_sign': 'ss',
-                'parked_street': 'pk', 'crosswalk': 'cw',
-                'freeway_merge': 'fm'}
-
-
 def scenario_id(split: str, seed: int, index: int, family: str) -> str:
   """E.g. 'gen-va-0-17-ul': split, seed, index and family code."""
-  return f'gen-{split[:2]}-{seed}-{index}-{FAMILY_CODES[family]}'
+  return f'gen-{split[:2]}-{seed}-{index}-{families.BY_NAME[family].code}'
 
 
 def family_of(scenario_id_str: str) -> str | None:
   """The family of a generated scenario id (None for other ids)."""
   code = scenario_id_str.rsplit('-', 1)[-1]
-  by_code = {v: k for k, v in FAMILY_CODES.items()}
+  by_code = {f.code: f.name for f in families.REGISTRY}
   return by_code.get(code) if scenario_id_str.startswith('gen-') else None
 
 
@@ -348,7 +352,7 @@ def _holds_split(out: pathlib.Path, split: str, num_scenarios: int,
 
 def main(argv=None) -> int:
   parser = argparse.ArgumentParser(
-      prog='python -m cplanner_jax.data.generate',
+      prog='python -m cplanner_jax.scenarios.generate',
       description='Generate the embedded scenario suite (WOMD tf.Example '
                   'TFRecord shards + manifest.json).')
   parser.add_argument('--split', required=True, choices=sorted(SPLITS))
