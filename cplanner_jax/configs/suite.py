@@ -1,8 +1,8 @@
 """Default definition of the embedded generated scenario suite.
 
 Used by:
-  python -m cplanner_jax.data.generate --split train --num-scenarios 20000 \
-      --seed 0 --out data_cache/suite/train --shards 20 --workers 2
+  python -m cplanner_jax.scenarios.generate --split train \
+      --num-scenarios 20000 --seed 0 --out data_cache/suite/train --shards 20 --workers 2
 (this module is the default `--config`; `configs/suite.py` re-exports it).
 The dataset itself is generated on demand and never committed; this file is
 what is tracked.
@@ -15,22 +15,14 @@ def get_config() -> ml_collections.ConfigDict:
   config = ml_collections.ConfigDict()
   # Bump when generated data changes for the same arguments.
   config.version = '2.2.0'
-  # Family mix (relative weights; turns and interactions over-represented
-  # compared with real logs because they are the hard cases).
-  config.family_weights = ml_collections.ConfigDict({
-      'unprotected_left': 2.0,
-      'right_turn': 1.5,
-      'u_turn': 1.0,
-      'lead_brake': 1.5,
-      'cut_in': 1.5,
-      'merge': 1.0,
-      'pass_stopped': 1.0,
-      'cruise': 1.5,
-      'stop_sign': 1.5,
-      'parked_street': 1.0,
-      'crosswalk': 1.0,
-      'freeway_merge': 1.0,
-  })
+  # Family mix (relative weights, keyed by family name). The defaults are
+  # the registered weights (`cplanner_jax/scenarios/families/registry.py`,
+  # their one owner); a variant edits entries here, and a weight of 0 leaves
+  # a family out. Imported here, not at the top, so that importing the
+  # configs does not import the scenario builders.
+  from cplanner_jax.scenarios import families  # pylint: disable=g-import-not-at-top
+  config.family_weights = ml_collections.ConfigDict(
+      families.default_weights())
   # Default split sizes (scenarios) for `make`-style full generation.
   config.split_sizes = ml_collections.ConfigDict({
       'train': 20_000, 'validation': 2_000, 'test': 2_000})
