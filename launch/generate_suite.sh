@@ -19,7 +19,7 @@ seed=0
 for pair in $sizes; do
   split=${pair%%=*}; num=${NUM_SCENARIOS:-${pair#*=}}
   # Splits draw disjoint seed streams from the same --seed.
-  "$py" -m cplanner_jax.data.generate --split "$split" --num-scenarios "$num" \
+  "$py" -m cplanner_jax.scenarios.generate --split "$split" --num-scenarios "$num" \
       --seed "$seed" --out "$out/$split" --workers "$workers"
 done
 

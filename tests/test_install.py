@@ -144,9 +144,9 @@ def test_wheel_runs_outside_the_source_tree(tmp_path):
       '\n'.join(dict.fromkeys(outer)) + '\n')
 
   # One scenario with the project's generator (its CLI).
-  _run([python, '-m', 'cplanner_jax.data.generate', '--split', 'validation',
-        '--num-scenarios', '1', '--seed', '0', '--out', work / 'data',
-        '--workers', '1'], cwd=work)
+  _run([python, '-m', 'cplanner_jax.scenarios.generate', '--split',
+        'validation', '--num-scenarios', '1', '--seed', '0', '--out',
+        work / 'data', '--workers', '1'], cwd=work)
   records = str(work / 'data' / 'validation.tfrecord*')
 
   script = work / 'check_installed.py'

@@ -7,9 +7,10 @@ scenarios of seed 0 in `data_cache/suite/train_4000` and the 200-scenario
 selection split of validation seed 100 in `data_cache/suite/selection`,
 what
 
-    python -m cplanner_jax.data.generate --split train --num-scenarios 4000 \
-        --seed 0 --out data_cache/suite/train_4000 --workers 2
-    python -m cplanner_jax.data.generate --split validation \
+    python -m cplanner_jax.scenarios.generate --split train \
+        --num-scenarios 4000 --seed 0 --out data_cache/suite/train_4000 \
+        --workers 2
+    python -m cplanner_jax.scenarios.generate --split validation \
         --num-scenarios 200 --seed 100 --out data_cache/suite/selection \
         --workers 2
 

@@ -5,7 +5,7 @@
 
 The default data is a 500-scenario generated validation split:
 
-    python -m cplanner_jax.data.generate --split validation \
+    python -m cplanner_jax.scenarios.generate --split validation \
         --num-scenarios 500 --seed 0 --out data_cache/suite/validation_500 \
         --workers 2
 

@@ -87,7 +87,7 @@ def get_config(kind: str = 'consistency',
   # that matches no file is generated there before training starts: this
   # many scenarios of that split, of suite seed `seed` (training) or
   # `validation_seed` (the selection split), with
-  # `python -m cplanner_jax.data.generate` and `workers` processes.
+  # `python -m cplanner_jax.scenarios.generate` and `workers` processes.
   config.data.suite = ml_collections.ConfigDict()
   config.data.suite.train_scenarios = (
       suite_config.get_config().split_sizes.train)
@@ -169,7 +169,7 @@ def get_config(kind: str = 'consistency',
   # checkpoint: the evaluator's batch rollout on a fixed shard, driven by the
   # EMA parameters. Its split is a held-out one of its own generator seed
   # (SELECTION_SEED), never one the tables report:
-  #   python -m cplanner_jax.data.generate --split validation \
+  #   python -m cplanner_jax.scenarios.generate --split validation \
   #       --num-scenarios 200 --seed 100 --out data_cache/suite/selection
   config.validation = ml_collections.ConfigDict()
   config.validation.path = SELECTION_PATH

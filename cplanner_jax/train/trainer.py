@@ -657,13 +657,13 @@ def _suite_split_dir(path: str, split: str) -> pathlib.Path | None:
 
 def _generate_command(split: str, path: str, num_scenarios: int,
                       seed: int) -> str:
-  """`python -m cplanner_jax.data.generate ...` writing shards that `path`
+  """`python -m cplanner_jax.scenarios.generate ...` writing shards that `path`
   matches when it names them as the generator does (DIR/split.tfrecord*),
   else into DIR for the user to point the field at."""
   directory = pathlib.Path(path).parent
   names_shards = pathlib.Path(path).name == f'{split}.tfrecord*'
   out = str(directory) if names_shards else 'DIR'
-  command = (f'python -m cplanner_jax.data.generate --split {split} '
+  command = (f'python -m cplanner_jax.scenarios.generate --split {split} '
              f'--num-scenarios {num_scenarios} --seed {seed} --out {out}')
   if not names_shards:
     command += f"  (then set it to 'DIR/{split}.tfrecord*')"

@@ -73,7 +73,7 @@ def test_cli_writes_identical_shards_and_manifest(tmp_path, suite_config):
   generate.write_split('test', 6, 11, a, shards=2, workers=1,
                        config=suite_config)
   b = tmp_path / 'b'
-  cmd = [sys.executable, '-m', 'cplanner_jax.data.generate', '--split',
+  cmd = [sys.executable, '-m', 'cplanner_jax.scenarios.generate', '--split',
          'test', '--num-scenarios', '6', '--seed', '11', '--out', str(b),
          '--shards', '2', '--workers', '2']
   done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True,
@@ -115,6 +115,13 @@ def test_cli_rejects_bad_arguments(tmp_path, args, message):
   with pytest.raises(SystemExit, match=message):
     generate.main(argv)
   assert not (tmp_path / 'o').exists() or not any((tmp_path / 'o').iterdir())
+
+
+def test_cli_reports_its_own_program_name(capsys):
+  with pytest.raises(SystemExit):
+    generate.main(['--help'])
+  assert capsys.readouterr().out.startswith(
+      'usage: python -m cplanner_jax.scenarios.generate ')
 
 
 def test_cli_rejects_unknown_split(capsys):

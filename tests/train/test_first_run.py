@@ -64,7 +64,7 @@ def test_another_missing_path_names_the_field_and_the_command(tmp_path):
     trainer.ensure_data(config)
   message = str(error.value)
   assert message.startswith(f"config.data.train_path='{tmp_path}/mine/")
-  assert ('python -m cplanner_jax.data.generate --split train '
+  assert ('python -m cplanner_jax.scenarios.generate --split train '
           f'--num-scenarios 4 --seed 4 --out {tmp_path}/mine') in message
   assert not (tmp_path / 'mine').exists()
 
@@ -75,7 +75,7 @@ def test_another_missing_path_names_the_field_and_the_command(tmp_path):
   message = str(error.value)
   assert message.startswith(f"config.validation.path='{tmp_path}/val@3': ")
   assert '3 of 3 shards missing' in message
-  assert ('python -m cplanner_jax.data.generate --split validation '
+  assert ('python -m cplanner_jax.scenarios.generate --split validation '
           '--num-scenarios 2 --seed 5 --out DIR  (then set it to '
           "'DIR/validation.tfrecord*')") in message
 
