@@ -50,10 +50,12 @@ class Scene:
 
 
 def lane_seq(segs):
+  """The lane ids of a corridor lane's `(i0, i1, lane_id)` segments."""
   return [lane for _, _, lane in segs]
 
 
 def corridor_route(road_map, segs):
+  """The route along a corridor lane's segments, end to end."""
   return traffic.route_from_lanes(road_map.lanes, lane_seq(segs))
 
 
@@ -78,6 +80,10 @@ def draw_corridor(rng, *, n_fwd_range=(2, 4), merge=False, uturn=False,
                   median=None, curved=None, n_bwd=None, parking=None,
                   lane_width=(3.4, 3.8), speed=None, crosswalk=False,
                   bike=None, freeway=False):
+  """`(road_map, speed limit)`: a `corridor_map` with its layout drawn
+  from `rng` (lane counts, median, parking, bike lanes, curvature, speed)
+  unless the family fixes it. `freeway`: a freeway's speeds and taper, no
+  parking, bike lanes or side streets."""
   residential = bool(rng.random() < RESIDENTIAL_SHARE) and not freeway
   drawn = float(rng.uniform(*(FREEWAY_SPEED if freeway else
                               RESIDENTIAL_SPEED if residential else
@@ -123,6 +129,10 @@ def occupancy(road_map) -> agents_lib.Occupancy:
 
 
 def corridor_background(rng, road_map, agents, occ, speed, density):
+  """A corridor's background: traffic on its lanes (`density` per 100 m,
+  around `speed`) and arriving at its start, side-street traffic,
+  cyclists, parked rows and pedestrians; clears side-street mouths and the
+  background turns that would cross the SDC's lanes during the log."""
   corridor = road_map.anchors.corridor
   lanes = [l for segs in corridor.fwd + corridor.bwd for _, _, l in segs]
   outer = [l for _, _, l in corridor.fwd[-1]]
@@ -237,6 +247,8 @@ def _cyclists(rng, road_map, agents, lane_id):
 
 
 def register(occ, route, s, agent, back=0.0, front=0.0):
+  """Reserves `agent`'s place at arc length `s` on `route` in `occ`, with
+  `back` and `front` m kept free of spawned traffic."""
   idx = int(np.searchsorted(route.s, s))
   idx = min(idx, len(route.s) - 1)
   lane = int(route.lane1[idx])
@@ -254,6 +266,8 @@ SDC_MAX_JERK = (1.0, 2.0)
 
 
 def make_sdc(rng, route, s0, v0, v_desired, **kw):
+  """The SDC: a passenger car on `route` that drives like a comfortable
+  human (`SDC_ACCEL`, `SDC_DECEL`, `SDC_MAX_JERK`); `kw` overrides."""
   comfort = dict(accel=float(rng.uniform(*SDC_ACCEL)),
                  decel=float(rng.uniform(*SDC_DECEL)),
                  max_jerk=float(rng.uniform(*SDC_MAX_JERK)))

@@ -46,7 +46,8 @@ def road_edges(area, medians, caps):
   area = shapely.make_valid(area)
   polys = [area] if area.geom_type == 'Polygon' else [
       g for g in getattr(area, 'geoms', []) if g.geom_type == 'Polygon']
-  cap_lines = geometry.MultiLineString([list(c) for c in caps]) if caps else None
+  cap_lines = (geometry.MultiLineString([list(c) for c in caps]) if caps
+               else None)
   if cap_lines is not None:
     shapely.prepare(cap_lines)
   if medians is not None and not medians.is_empty:
@@ -104,7 +105,8 @@ def close_corners(area):
 
 
 def reference_line(rng, length, curved):
-  """A road reference line: straight, or arcs and straights (radius 35-400 m)."""
+  """A road reference line: straight, or arcs and straights (radius 35-400
+  m)."""
   if not curved:
     return polyline.from_curvature([0.0, 0.0], 0.0, [length], [0.0])
   num = int(rng.integers(2, 4))
