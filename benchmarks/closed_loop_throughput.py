@@ -5,7 +5,7 @@
 
 Per (model, batch), jitted and after a warm-up, the median of `--runs`
 calls of:
-  * fused: the evaluator's own rollout (`evaluate.make_batch_rollout` with
+  * fused: the evaluator's own rollout (`evaluation.Evaluator.rollout` with
     the planner as the ego policy: tokenize, encode, sample, dynamics, IDM
     agents and the protocol's metrics in one `lax.scan`);
   * planner alone: tokenize and plan at every step on the log-replay states
@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks._results import write_results  # noqa: E402
 
-from cplanner_jax import evaluate, tokenize  # noqa: E402
+from cplanner_jax import evaluation, tokenize  # noqa: E402
 from cplanner_jax.configs import planner as planner_config  # noqa: E402
 from cplanner_jax.data import datatypes  # noqa: E402
 from cplanner_jax.models import example_observation, make_planner  # noqa: E402
@@ -120,7 +120,7 @@ def _simulator_alone(sim_config):
                       params=actions, rng=jax.random.key(0),
                       config=sim_config,
                       metrics_fn=metrics_lib.make_sdc_metrics_fn(
-                          scenario, evaluate.STEP_METRICS))
+                          scenario, evaluation.STEP_METRICS))
     return out.metrics
 
   def run(scenarios, actions):
@@ -150,10 +150,10 @@ def main():
       sim_config = dataclasses.replace(PROTOCOL, num_steps=num_steps)
       scenarios = _scenarios(batch)
       statics = tokenize.build_static_batch(scenarios, tokenizer)
-      keys = evaluate.scenario_keys(jax.random.key(0), 0, batch)
-      fused = evaluate.make_batch_rollout(
+      keys = evaluation.scenario_keys(jax.random.key(0), 0, batch)
+      fused = evaluation.Evaluator(
           sim_config, policy, chunk_size=min(CHUNK, batch),
-          tokenizer=tokenizer, save_plans=False)
+          tokenizer=tokenizer, save_plans=False).rollout
       fused_ms = latency.median_ms(fused, (scenarios, keys, params, statics),
                                    args.runs)
       # The planner's own actions, replayed by the simulator alone.

@@ -22,7 +22,6 @@ import dataclasses
 import pathlib
 import sys
 
-import jax
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -30,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks._results import write_results  # noqa: E402
 
-from cplanner_jax import evaluate  # noqa: E402
+from cplanner_jax import evaluation  # noqa: E402
 from cplanner_jax.data import datatypes, reader  # noqa: E402
 from cplanner_jax.scenarios import generate  # noqa: E402
 from cplanner_jax.sim.config import PROTOCOL  # noqa: E402
@@ -55,11 +54,11 @@ SETTINGS = (
 STALLED_PROGRESS = 0.5
 
 
-def _runner(policy_name: str, config):
-  """The evaluator's own jitted batch rollout (SDC metrics, exact
-  off-road): these numbers are the evaluator's."""
-  policy = evaluate.make_policy(policy_name, get_dynamics(config.dynamics))
-  return evaluate.make_batch_rollout(config, policy)
+def _evaluator(policy_name: str, config) -> evaluation.Evaluator:
+  """The evaluator itself (SDC metrics, exact off-road, seed 0): these
+  numbers are the evaluator's."""
+  return evaluation.Evaluator(config, evaluation.reference_policy(
+      policy_name, get_dynamics(config.dynamics)))
 
 
 def main():
@@ -84,15 +83,13 @@ def main():
   n = len(scenarios) - len(scenarios) % args.batch
   scenarios, fams = scenarios[:n], fams[:n]
   rows = {}
-  seed_key = jax.random.PRNGKey(0)
   for policy_name, setting, config in SETTINGS:
-    run = _runner(policy_name, config)
+    evaluator = _evaluator(policy_name, config)
     col, off, prog = [], [], []
     kept, logged = 0, 0  # non-SDC objects simulated / logged at frame 50
     for k in range(0, n, args.batch):
       batch = datatypes.stack_scenarios(scenarios[k:k + args.batch])
-      out = jax.device_get(run(batch, evaluate.scenario_keys(
-          seed_key, k, args.batch)))
+      out = evaluator.run(batch, np.arange(k, k + args.batch))
       col.extend(np.asarray(out['episode'].collision).tolist())
       off.extend(np.asarray(out['episode'].off_road).tolist())
       prog.extend(np.asarray(out['episode'].progress).tolist())

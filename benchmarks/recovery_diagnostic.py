@@ -16,7 +16,7 @@ same noise. Per checkpoint:
       laterally by `LATERAL_OFFSETS` (m, left positive) and in heading by
       `YAW_OFFSETS` (rad), 0 being the control
       (`samples.offset_log_state`); the planner's policy, built as the
-      evaluator builds it (`evaluate.load_learned_policy`: one-step
+      evaluator builds it (`evaluation.load_learned_policy`: one-step
       consistency, DPM-Solver++ 10 steps for diffusion, the regression
       heads), plans from the offset state with the same noise at every
       offset. Reported: the executed step's dy (m, ego frame) and dyaw
@@ -64,7 +64,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax import generative, tokenize  # noqa: E402
-from cplanner_jax import evaluate as evaluate_lib  # noqa: E402
+from cplanner_jax import evaluation  # noqa: E402
 from cplanner_jax.data import datatypes, reader  # noqa: E402
 from cplanner_jax.models import Planner  # noqa: E402
 from cplanner_jax.models import actions as actions_lib  # noqa: E402
@@ -340,9 +340,9 @@ def spread_steps(policy, params, observations, keys, draws: int,
 
 def diagnose(path: str, scenarios: list, args) -> dict:
   planner, params, config = checkpoint_lib.load_planner(path, '--checkpoint')
-  name = {v: k for k, v in evaluate_lib.LEARNED_KINDS.items()}[planner.kind]
-  learned = evaluate_lib.load_learned_policy(ml_collections.ConfigDict({
-      'name': name, 'checkpoint': path, 'steps': None,
+  # A learned method's policy name is its planner kind.
+  learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
+      'name': planner.kind, 'checkpoint': path, 'steps': None,
       'num_candidates': 1}))
   sample_config = held_out_config(config, args.frames_per_scenario)
   gen_config = checkpoint_lib.generative_config(config)

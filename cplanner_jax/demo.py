@@ -26,7 +26,7 @@ import argparse
 import pathlib
 import sys
 
-from cplanner_jax import evaluate as evaluate_lib
+from cplanner_jax import evaluation
 from cplanner_jax.configs import evaluate as evaluate_config
 from cplanner_jax.scenarios import generate
 
@@ -41,7 +41,7 @@ RUNS = (
     ('expert_log', 'expert', 'log', ''),
     ('expert', 'expert', 'idm', ''),
     ('constant_velocity', 'constant_velocity', 'idm', ''),
-    ('mlp_decoder', 'mlp_decoder', 'idm', 'demo_mlp'),
+    ('mlp_decoder', 'mlp', 'idm', 'demo_mlp'),
     ('consistency', 'consistency', 'idm', 'demo'),
 )
 VIDEO_RUN = 'consistency'
@@ -70,7 +70,7 @@ def evaluate_runs(data: str, out: pathlib.Path, batch_size: int,
       config.policy.checkpoint = str(path)
     config.save_trajectories = name == VIDEO_RUN
     print(f'\nclosed-loop evaluation: {name} ego, {agents} agents')
-    summaries[f'{name} ({agents})'] = evaluate_lib.evaluate(config)
+    summaries[f'{name} ({agents})'] = evaluation.evaluate(config)
   return summaries
 
 
@@ -134,7 +134,7 @@ def run(num_scenarios: int, out: pathlib.Path, workers: int,
   summaries = evaluate_runs(data, out, batch_size, runs, checkpoints)
   rows = [(name, summary['all']) for name, summary in summaries.items()]
   print('\nembedded suite, validation split, all episodes:')
-  print(evaluate_lib.format_table(rows))
+  print(evaluation.format_table(rows))
 
   result = {'summaries': summaries, 'latency': None, 'video': None}
   demo_checkpoint = checkpoints / 'demo'

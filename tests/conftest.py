@@ -56,8 +56,8 @@ def compile_cache(tmp_path_factory):
 # two xdist workers in collection order, and a long file picked up last
 # would leave the other worker idle at the end.
 _LONG_FIRST = ('scenarios/test_quality.py', 'train/test_resume.py',
-               'train/test_learning.py', 'test_evaluate_policies.py',
-               'test_evaluate.py', 'test_demo.py',
+               'train/test_learning.py', 'evaluation/test_evaluate_policies.py',
+               'evaluation/test_evaluate.py', 'test_demo.py',
                'generative/test_consistency_toy.py')
 
 

@@ -32,14 +32,17 @@ def get_config() -> ml_collections.ConfigDict:
   config.data.max_num_roadgraph_points = 20_000
 
   config.policy = ml_collections.ConfigDict()
-  # 'expert' | 'constant_velocity' | learned: 'plant' | 'mlp_decoder' |
-  # 'diffusion' | 'consistency' (these need `checkpoint`).
+  # A method of `cplanner_jax.configs.methods`: 'expert' |
+  # 'constant_velocity' | learned (these need `checkpoint`, a workdir of
+  # that planner kind): 'consistency' | 'diffusion' | 'mlp' | 'plant'.
+  # 'mlp_decoder' is still read as 'mlp'.
   config.policy.name = 'expert'
   config.policy.label = ''  # Row name in the printed table ('' = name).
   # A training workdir (or a copy: config.json plus best/ or checkpoints/).
   config.policy.checkpoint = ''
   # Sampler steps: consistency 1 (the paper) or more; diffusion DPM-Solver
-  # steps (None: 10 for diffusion, 1 otherwise).
+  # steps (None: the method's `default_steps`, 10 for diffusion, 1
+  # otherwise).
   config.policy.steps = ml_collections.config_dict.placeholder(int)
   config.policy.num_candidates = 1
 

@@ -15,8 +15,10 @@ network F (their parametrisations and training live in
 
 import ml_collections
 
+from cplanner_jax.configs import methods
+
 SIZES = ('paper', 'small', 'tiny')
-KINDS = ('consistency', 'diffusion', 'mlp', 'plant')
+KINDS = methods.KINDS  # The learned methods of the registry.
 
 
 def get_config(size: str = 'paper') -> ml_collections.ConfigDict:

@@ -45,6 +45,7 @@ def _method(policy: str, checkpoint: str = '', steps=None,
             num_candidates: int = 1, budget: str = '',
             size: str = 'demo', training_seeds=()) -> ml_collections.ConfigDict:
   method = ml_collections.ConfigDict()
+  # A name of `cplanner_jax.configs.methods` (the row's name is its key).
   method.policy = policy
   # With training_seeds, `checkpoint` holds '{training_seed}' and the row is
   # the mean ± std over those training runs.
@@ -84,8 +85,7 @@ def get_config() -> ml_collections.ConfigDict:
   # (the docstring's loop); the row is the mean ± std over the runs.
   demo = dict(budget=DEMO_BUDGET, training_seeds=TRAINING_SEEDS)
   m.plant = _method('plant', 'runs/demo_plant_seed{training_seed}', **demo)
-  m.mlp_decoder = _method('mlp_decoder', 'runs/demo_mlp_seed{training_seed}',
-                          **demo)
+  m.mlp_decoder = _method('mlp', 'runs/demo_mlp_seed{training_seed}', **demo)
   m.diffusion_dpm10 = _method(
       'diffusion', 'runs/demo_diffusion_seed{training_seed}', steps=10,
       **demo)
@@ -94,7 +94,7 @@ def get_config() -> ml_collections.ConfigDict:
       **demo)
   m.paper_plant = _method('plant', 'runs/plant', budget=PAPER_BUDGET,
                           size='paper')
-  m.paper_mlp_decoder = _method('mlp_decoder', 'runs/mlp_decoder',
+  m.paper_mlp_decoder = _method('mlp', 'runs/mlp_decoder',
                                 budget=PAPER_BUDGET, size='paper')
   m.paper_diffusion_dpm10 = _method('diffusion', 'runs/diffusion_planner',
                                     steps=10, budget=PAPER_BUDGET,

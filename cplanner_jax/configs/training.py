@@ -177,7 +177,7 @@ def get_config(kind: str = 'consistency',
   # The splits the tables report (the reproduction table, `make demo` and
   # the README's earlier validation split, all of validation seed 0): the
   # trainer refuses to train or select on any of them, by path, shared
-  # file or generator stream (`trainer.check_selection`).
+  # file or generator stream (`train/validation.py: check_selection`).
   config.validation.reported_paths = REPORTED_PATHS
   config.validation.chunk_size = 4
   # The kept best checkpoint minimises (or maximises) this summary entry:

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from cplanner_jax.configs import methods
 from cplanner_jax.configs import planner as planner_config
 from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.models.baselines import MLPHead, PlanTHead
@@ -38,9 +39,9 @@ from cplanner_jax.models import token_budget
 from cplanner_jax.tokenize.config import TokenizerConfig
 from cplanner_jax.tokenize.tokens import Observation
 
-KINDS = planner_config.KINDS
-GENERATIVE_KINDS = ('consistency', 'diffusion')
-REGRESSION_KINDS = ('mlp', 'plant')
+KINDS = methods.KINDS
+GENERATIVE_KINDS = methods.GENERATIVE_KINDS
+REGRESSION_KINDS = methods.REGRESSION_KINDS
 
 
 @struct.dataclass

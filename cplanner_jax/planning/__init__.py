@@ -1,6 +1,6 @@
 """Ego policies from learned planners: `policy(params, observation, rng) ->
 Action` for every model kind and sampler, and K-candidate selection (the
-closed loop that calls them is `evaluate.make_batch_rollout`)."""
+closed loop that calls them is `evaluation.make_batch_rollout`)."""
 
 from cplanner_jax.planning.candidates import CandidateCost
 from cplanner_jax.planning.candidates import candidate_costs

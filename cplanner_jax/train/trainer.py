@@ -19,9 +19,9 @@
      with `data.aggregation`) and tokenize them in the graph, the planner's
      loss, clipping and AdamW on a warm-up + cosine schedule
      (`learning_rate_schedule`), the EMA of the weights;
-  4. every `eval_every` steps, drives the evaluator's jitted closed-loop
-     rollout (`evaluate.make_batch_rollout`) with the EMA parameters on the
-     fixed selection split `validation.path` (refused when it is one of
+  4. every `eval_every` steps, drives the evaluator (`evaluation.Evaluator`,
+     `validation.py`) with the EMA parameters on the fixed selection split
+     `validation.path` (refused when it is one of
      `validation.reported_paths`, the splits the tables report), logs OR,
      CR, PR and mAR, and keeps the best checkpoint by
      `validation.best_metric`;
@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import pathlib
 import time
 from typing import Any
@@ -45,7 +44,6 @@ import orbax.checkpoint as ocp
 from flax import struct
 from jax.experimental import multihost_utils
 
-from cplanner_jax import evaluate as evaluate_lib
 from cplanner_jax import sharding
 from cplanner_jax import tokenize
 from cplanner_jax.configs import training as training_config
@@ -54,7 +52,6 @@ from cplanner_jax.data import reader
 from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.models import example_observation, make_planner
 from cplanner_jax.planning import policy as policy_lib
-from cplanner_jax.sim.config import sim_config_from
 from cplanner_jax.planning import checkpoint as ckpt
 from cplanner_jax.scenarios import generate as generate_lib
 from cplanner_jax.train import action_statistics
@@ -62,6 +59,7 @@ from cplanner_jax.train import dataset as dataset_lib
 from cplanner_jax.train import loader as loader_lib
 from cplanner_jax.train import losses
 from cplanner_jax.train import samples as samples_lib
+from cplanner_jax.train import validation as validation_lib
 
 BEST_METRICS = ('CR', 'OR', 'PR', 'mAR', 'failure')
 
@@ -197,69 +195,6 @@ def sample_config(config: ml_collections.ConfigDict
                                     samples_lib.SampleConfig.correction_steps)))
 
 
-def _split_files(spec: str) -> set[str]:
-  try:
-    return {os.path.realpath(p) for p in reader.expand_spec(spec)}
-  except FileNotFoundError:
-    return set()
-
-
-def _generator_stream(spec: str) -> tuple | None:
-  """(suite version, split, seed) of a generated split (its manifest beside
-  the shards), or None (real WOMD, or not generated yet). Scenario i of a
-  generated split depends on these and i alone, so two splits of one stream
-  share their first scenarios."""
-  manifest = pathlib.Path(spec).parent / generate_lib.MANIFEST
-  if not manifest.is_file():
-    return None
-  try:
-    m = json.loads(manifest.read_text())
-    return (m['version'], m['split'], int(m['seed']))
-  except (ValueError, KeyError, TypeError) as error:
-    raise ValueError(f'{manifest}: not a generator manifest ({error})'
-                     ) from None
-
-
-def same_split(a: str, b: str) -> str | None:
-  """Why reader specs `a` and `b` hold the same scenarios, or None: the same
-  spec, a shared file, or the same generator stream."""
-  if os.path.normpath(os.path.abspath(a)) == os.path.normpath(
-      os.path.abspath(b)):
-    return 'the same path'
-  shared = _split_files(a) & _split_files(b)
-  if shared:
-    return f'{len(shared)} shared files (e.g. {sorted(shared)[0]})'
-  stream_a, stream_b = _generator_stream(a), _generator_stream(b)
-  if stream_a is not None and stream_a == stream_b:
-    version, split, seed = stream_a
-    return (f'the same generated stream (suite {version}, split {split!r}, '
-            f'seed {seed}: the same scenarios by index)')
-  return None
-
-
-def check_selection(config: ml_collections.ConfigDict) -> None:
-  """Raises ValueError unless the split that selects checkpoints
-  (`validation.path`) and the training split (`data.train_path`) both
-  differ from every split the tables report (`validation.reported_paths`;
-  a config without it, written before it existed, is not checked)."""
-  reported = config.validation.get('reported_paths') or ()
-  used = (('config.validation.path', str(config.validation.path)),
-          ('config.data.train_path', str(config.data.train_path)))
-  for name, spec in used:
-    if name == 'config.validation.path' and not (
-        config.validation.num_scenarios):
-      continue
-    for other in reported:
-      why = same_split(spec, str(other))
-      if why:
-        raise ValueError(
-            f'{name}={spec!r} and the reported split {other!r} (config.'
-            f'validation.reported_paths) are {why}: a split the tables '
-            'report must not train or select checkpoints; generate a '
-            'selection split with another --seed (configs/demo.py\'s '
-            'docstring has the command)')
-
-
 def check_config(config: ml_collections.ConfigDict) -> None:
   for name in ('num_train_steps', 'batch_size', 'eval_every',
                'checkpoint_every'):
@@ -271,7 +206,7 @@ def check_config(config: ml_collections.ConfigDict) -> None:
                      f'{BEST_METRICS}')
   if config.validation.best_mode not in ('min', 'max'):
     raise ValueError("config.validation.best_mode: expected 'min' or 'max'")
-  check_selection(config)
+  validation_lib.check_selection(config)
   num_devices = jax.device_count()
   if config.batch_size % num_devices:
     raise ValueError(f'config.batch_size={config.batch_size} must be a '
@@ -456,26 +391,6 @@ class Trainer:
 
   # -- validation ---------------------------------------------------------
 
-  def load_validation(self):
-    """(scenarios [V], statics [V]) of the fixed validation shard."""
-    cfg = self.config.validation
-    padding = datatypes.PaddingConfig(
-        max_num_objects=self.config.data.max_num_objects,
-        max_num_roadgraph_points=self.config.data.max_num_roadgraph_points)
-    scenarios = []
-    for scenario in reader.read_scenarios(cfg.path, padding=padding,
-                                          skip_bad=True):
-      scenarios.append(scenario)
-      if len(scenarios) == cfg.num_scenarios:
-        break
-    if not scenarios:
-      raise FileNotFoundError(f'config.validation.path={cfg.path!r}: no '
-                              'scenario was read')
-    batch = datatypes.stack_scenarios(scenarios)
-    datatypes.check_scenario(batch)
-    statics = tokenize.build_static_batch(batch, self.tokenizer)
-    return batch, statics
-
   def policy_config(self) -> policy_lib.PolicyConfig:
     """How validation (and aggregation) sample the planner in closed loop."""
     return policy_lib.PolicyConfig(
@@ -483,33 +398,10 @@ class Trainer:
         num_candidates=int(self.config.policy.num_candidates))
 
   def make_validation(self):
-    """`fn(ema_params) -> summary` (evaluator's summary dict)."""
-    cfg = self.config.validation
-    sim_config = sim_config_from(cfg.sim.to_dict())
-    policy = policy_lib.make_policy(self.planner, self.generative,
-                                    self.policy_config())
-    thresholds = tuple(cfg.metrics.arrival_thresholds)
-    run = evaluate_lib.make_batch_rollout(
-        sim_config, policy, cfg.metrics.exact_offroad, thresholds,
-        int(cfg.chunk_size), tokenizer=self.tokenizer)
-    scenarios, statics = self.load_validation()
-    size = scenarios.batch_shape[0]
-    rngs = evaluate_lib.scenario_keys(jax.random.PRNGKey(int(cfg.seed)), 0,
-                                      size)
-    device = jax.local_devices()[0]
-    scenarios, statics, rngs = jax.device_put((scenarios, statics, rngs),
-                                              device)
-
-    def validate(ema_params):
-      # Every process runs the whole shard on its first local device (the
-      # same numbers everywhere); process 0 reports them.
-      local = jax.tree.map(lambda a: a.addressable_data(0), ema_params)
-      out = jax.device_get(run(scenarios, rngs, local, statics))
-      rows = evaluate_lib.batch_rows(scenarios, out, size, 'validation',
-                                     sim_config, thresholds)
-      return evaluate_lib.summarize(rows, thresholds)
-
-    return validate
+    """`fn(ema_params) -> summary` (`validation.make_validation`)."""
+    return validation_lib.make_validation(self.config, self.planner,
+                                          self.generative,
+                                          self.policy_config())
 
 
 # -- the loop -------------------------------------------------------------
@@ -552,11 +444,6 @@ class _Log:
       self.jsonl.close()
     if self.writer is not None:
       self.writer.close()
-
-
-def _validation_values(summary: dict) -> dict:
-  overall = summary['all']
-  return {k: overall[k] for k in ('OR', 'CR', 'PR', 'mAR', 'failure')}
 
 
 def _progress(enabled: bool, total: int, initial: int):
@@ -780,7 +667,7 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
       if validate is not None and (step_number % config.eval_every == 0
                                    or final):
         summary = validate(state.ema_params)
-        values = _validation_values(summary)
+        values = validation_lib.validation_values(summary)
         log.write(step_number, 'validation', values)
         best.save(step_number, metrics=values, args=ocp.args.Composite(
             ema=ocp.args.StandardSave(state.ema_params),

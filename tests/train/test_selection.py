@@ -8,6 +8,7 @@ import pytest
 
 from cplanner_jax.configs import training
 from cplanner_jax.train import trainer as trainer_lib
+from cplanner_jax.train import validation as validation_lib
 from tests.train import train_testlib
 
 
@@ -110,7 +111,7 @@ def test_a_config_from_before_the_recipe_keeps_its_samples():
   samples = trainer_lib.sample_config(config)
   assert samples.perturbation.probability == 0.0
   assert samples.aggregation.frames == 0
-  trainer_lib.check_selection(config)
+  validation_lib.check_selection(config)
 
 
 @pytest.mark.parametrize('name', ['demo', 'demo_mlp'])
@@ -124,7 +125,7 @@ def test_the_committed_checkpoints_were_trained_by_the_recipe(name):
       (root / 'checkpoints' / name / 'config.json').read_text()))
   assert trainer_lib.sample_config(config).perturbation.probability > 0
   assert config.validation.path == training.SELECTION_PATH
-  trainer_lib.check_selection(config)
+  validation_lib.check_selection(config)
 
 
 @pytest.mark.parametrize('kind', ['consistency', 'diffusion', 'mlp', 'plant'])

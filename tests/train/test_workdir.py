@@ -7,7 +7,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 import pytest
 
-from cplanner_jax import evaluate as evaluate_lib
+from cplanner_jax import evaluation
 from cplanner_jax import planning, tokenize
 from cplanner_jax.configs import evaluate as evaluate_config
 from cplanner_jax.data import reader
@@ -81,7 +81,7 @@ def test_the_evaluator_runs_a_trained_workdir(train_config, trained_workdir,
   config.policy.name = 'consistency'
   config.policy.checkpoint = str(workdir)
   config.save_trajectories = True
-  summary = evaluate_lib.evaluate(config)
+  summary = evaluation.evaluate(config)
   assert summary['num_scenarios'] == 2
   assert all(np.isfinite(summary['all'][k]) for k in ('OR', 'CR', 'PR'))
   # Its first plan in scene 0 is the one-step policy's with the trainer's
@@ -105,10 +105,10 @@ def test_the_evaluator_runs_a_trained_workdir(train_config, trained_workdir,
                              atol=1e-4)
   config.save_trajectories = False
   config.policy.name = 'mlp_decoder'
-  with pytest.raises(evaluate_lib.CheckpointError,
+  with pytest.raises(evaluation.CheckpointError,
                      match=r"policy.checkpoint=.*'consistency' planner"):
-    evaluate_lib.evaluate(config)
+    evaluation.evaluate(config)
   config.policy.checkpoint = str(tmp_path / 'nothing')
   with pytest.raises(FileNotFoundError,
                      match=r"config.policy.checkpoint='.*nothing'"):
-    evaluate_lib.evaluate(config)
+    evaluation.evaluate(config)

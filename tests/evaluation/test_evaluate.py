@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import distributed_helpers
-import evaluate_helpers
+import evaluation_helpers
 
 from cplanner_jax import config_files
-from cplanner_jax import evaluate
+from cplanner_jax import evaluation
 from cplanner_jax.data import datatypes, testing, tfrecord, writer
 from cplanner_jax.sim import waymax_adapter
 from cplanner_jax.sim.metrics import episode
@@ -53,7 +53,7 @@ def evaluated(records, tmp_path_factory):
   tmp = tmp_path_factory.mktemp('eval')
   config = _config(tmp, path, save_trajectories=True, **{
       'sim.agents': 'log', 'policy.name': 'expert'})
-  summary = evaluate.evaluate(config)
+  summary = evaluation.evaluate(config)
   return summary, tmp / 'out'
 
 
@@ -77,7 +77,7 @@ def test_outputs_and_skipped_record(evaluated, records):
     assert row['intention'] in episode.INTENTIONS
     steps = row['steps']
     assert steps['frames'] == list(range(10, 91))
-    for name in evaluate.STEP_METRICS:
+    for name in evaluation.STEP_METRICS:
       assert len(steps[name]) == 81
     # The expert replays the log exactly (DeltaLocal), so no divergence.
     div = [d for d in steps['log_divergence'] if d is not None]
@@ -99,7 +99,7 @@ def test_trajectories_saved(evaluated, records):
   for s in scenarios:
     data = np.load(out / 'trajectories' /
                    f'{datatypes.decode_scenario_id(s.scenario_id)}.npz')
-    assert set(data.files) == set(evaluate.TRAJECTORY_FIELDS)
+    assert set(data.files) == set(evaluation.TRAJECTORY_FIELDS)
     assert data['x'].shape == (_PADDING.max_num_objects, 91)
     # Log playback: non-SDC objects follow their log exactly.
     valid = data['valid'] & s.log_trajectory.valid
@@ -110,7 +110,7 @@ def test_trajectories_saved(evaluated, records):
 def test_table_shape():
   agg = {'count': 3, 'OR': 1.0, 'CR': 2.0, 'PR': 93.5, 'mAR': 50.0}
   # pylint: disable-next=protected-access
-  table = evaluate.format_table([('expert (idm) all', agg)])
+  table = evaluation.format_table([('expert (idm) all', agg)])
   header, rule, row = table.splitlines()
   assert [c.strip() for c in header.split('|')[1:-1]] == [
       'method', 'episodes', 'OR', 'CR', 'PR', 'mAR']
@@ -120,13 +120,13 @@ def test_table_shape():
 def test_bad_config_names_the_field(tmp_path, records):
   path, _ = records
   with pytest.raises(ValueError, match='policy.name'):
-    evaluate.evaluate(_config(tmp_path, path, **{'policy.name': 'nope'}))
+    evaluation.evaluate(_config(tmp_path, path, **{'policy.name': 'nope'}))
   with pytest.raises(ValueError, match='agents'):
-    evaluate.evaluate(_config(tmp_path, path, **{'sim.agents': 'nope'}))
+    evaluation.evaluate(_config(tmp_path, path, **{'sim.agents': 'nope'}))
   with pytest.raises(ValueError, match='chunk_size'):
-    evaluate.evaluate(_config(tmp_path, path, chunk_size=0))
+    evaluation.evaluate(_config(tmp_path, path, chunk_size=0))
   with pytest.raises(ValueError, match='backend'):
-    evaluate.evaluate(_config(tmp_path, path, **{'sim.backend': 'nope'}))
+    evaluation.evaluate(_config(tmp_path, path, **{'sim.backend': 'nope'}))
 
 
 def test_waymax_backend_without_waymax_fails_before_reading(tmp_path):
@@ -136,7 +136,7 @@ def test_waymax_backend_without_waymax_fails_before_reading(tmp_path):
                    **{'sim.backend': 'waymax', 'sim.environment': 'waymax'})
   with pytest.raises(waymax_adapter.WaymaxUnavailableError,
                      match="backend='waymax'"):
-    evaluate.evaluate(config)
+    evaluation.evaluate(config)
 
 
 def test_waymax_backend_refuses_the_harness_before_reading(tmp_path):
@@ -146,7 +146,7 @@ def test_waymax_backend_refuses_the_harness_before_reading(tmp_path):
                    **{'sim.backend': 'waymax'})
   with pytest.raises(waymax_adapter.UnsupportedOnWaymaxError,
                      match="config.sim.environment='harness'"):
-    evaluate.evaluate(config)
+    evaluation.evaluate(config)
 
 
 @pytest.mark.womd
@@ -159,7 +159,7 @@ def test_real_scenario_expert_delta_local(womd_example_path, tmp_path):
   config.progress_bar = False
   config.sim.agents = 'log'
   config.sim.dynamics = 'delta_local'
-  summary = evaluate.evaluate(config)
+  summary = evaluation.evaluate(config)
   assert summary['num_scenarios'] == 1 and summary['num_failed'] == 0
   row = json.loads((tmp_path / 'out' / 'per_scenario.jsonl').read_text())
   assert row['scenario_id'] == 'a3bb37c25ce56418'
@@ -175,7 +175,7 @@ def test_grid_offroad_matches_the_exact_default_on_small_maps(
   summary, out = evaluated  # exact_offroad=True, the default
   config = _config(tmp_path, path, **{'sim.agents': 'log',
                                       'metrics.exact_offroad': False})
-  grid = evaluate.evaluate(config)
+  grid = evaluation.evaluate(config)
   read = lambda d: [json.loads(line)['steps']['offroad'] for line in
                     (d / 'per_scenario.jsonl').read_text().splitlines()]
   assert read(tmp_path / 'out') == read(out)
@@ -195,7 +195,7 @@ def test_a_scenarios_randomness_does_not_depend_on_batch_or_chunk(
                      chunk_size=chunk_size, output_dir=str(out),
                      **{'sim.agents': 'log', 'sim.num_steps': 20,
                         'policy.label': 'noisy'})
-    evaluate.evaluate(config, policy=evaluate_helpers.noisy_constant_velocity)
+    evaluation.evaluate(config, policy=evaluation_helpers.noisy_constant_velocity)
     results.append(read(out))
   assert results[0] == results[1] == results[2]
   # The noise is there, and differs between scenarios and seeds.
@@ -204,14 +204,14 @@ def test_a_scenarios_randomness_does_not_depend_on_batch_or_chunk(
   assert results[0][0][1] != results[0][1][1]
   config = _config(tmp_path, path, seed=1, output_dir=str(tmp_path / 's1'),
                    **{'sim.agents': 'log', 'sim.num_steps': 20})
-  evaluate.evaluate(config, policy=evaluate_helpers.noisy_constant_velocity)
+  evaluation.evaluate(config, policy=evaluation_helpers.noisy_constant_velocity)
   assert read(tmp_path / 's1') != results[0]
 
 
 def test_scenario_keys_are_fold_in_of_the_stream_index():
   import jax  # pylint: disable=g-import-not-at-top
   seed = jax.random.PRNGKey(3)
-  keys = evaluate.scenario_keys(seed, 5, 3)
+  keys = evaluation.scenario_keys(seed, 5, 3)
   for i, key in enumerate(keys):
     np.testing.assert_array_equal(key, jax.random.fold_in(seed, 5 + i))
 
@@ -225,13 +225,13 @@ def test_nothing_read_says_so_keeps_earlier_outputs_and_exits_nonzero(
   out = tmp_path / 'out'
   out.mkdir()
   (out / 'per_scenario.jsonl').write_text('{"from": "an earlier run"}\n')
-  with pytest.raises(evaluate.NoScenariosError, match='empty.tfrecord'):
-    evaluate.evaluate(_config(tmp_path, empty))
+  with pytest.raises(evaluation.NoScenariosError, match='empty.tfrecord'):
+    evaluation.evaluate(_config(tmp_path, empty))
   assert 'earlier run' in (out / 'per_scenario.jsonl').read_text()
   assert not (out / 'summary.json').exists()
   done = subprocess.run(
       [sys.executable, '-m', 'cplanner_jax.evaluate', '--config',
-       str(pathlib.Path(__file__).parents[1] / 'configs' / 'evaluate.py'),
+       str(pathlib.Path(__file__).parents[2] / 'configs' / 'evaluate.py'),
        f'--config.data.path={empty}', f'--config.output_dir={out}',
        '--config.progress_bar=False'],
       capture_output=True, text=True, check=False, timeout=300)
@@ -247,13 +247,13 @@ import json, sys
 import jax
 import ml_collections
 sys.path.insert(0, {tests!r})
-import evaluate_helpers
-from cplanner_jax import evaluate
+import evaluation_helpers
+from cplanner_jax import evaluation
 
 assert jax.device_count() == 4, jax.devices()
 config = ml_collections.ConfigDict(json.loads(sys.argv[1]))
-summary = evaluate.evaluate(config,
-                            policy=evaluate_helpers.noisy_constant_velocity)
+summary = evaluation.evaluate(config,
+                            policy=evaluation_helpers.noisy_constant_velocity)
 print('SHARDED_EVAL_OK', summary['num_devices'], summary['batch_size'])
 """
 
@@ -282,13 +282,13 @@ def test_sharded_and_unsharded_evaluation_give_identical_rows(records,
   result = subprocess.run(
       [sys.executable, '-c', _SHARDED_SCRIPT.format(tests=str(tests)),
        config.to_json()],
-      cwd=tests.parent, env=environ, capture_output=True, text=True,
+      cwd=tests.parents[1], env=environ, capture_output=True, text=True,
       timeout=300, check=False)
   assert result.returncode == 0, result.stderr[-4000:]
   assert 'SHARDED_EVAL_OK 4 4' in result.stdout
   config.output_dir = str(tmp_path / 'one')
-  summary = evaluate.evaluate(config,
-                              policy=evaluate_helpers.noisy_constant_velocity)
+  summary = evaluation.evaluate(config,
+                              policy=evaluation_helpers.noisy_constant_velocity)
   assert summary['num_devices'] == 1
   assert _rows(tmp_path / 'four') == _rows(tmp_path / 'one')
   assert len(_rows(tmp_path / 'one')) == 3
@@ -302,34 +302,34 @@ def test_a_killed_evaluation_resumes_from_the_rows_written(records,
   config = _config(tmp_path, path, batch_size=1, chunk_size=1,
                    **{'sim.agents': 'log', 'sim.num_steps': 10,
                       'policy.label': 'noisy'})
-  evaluate.evaluate(config, policy=evaluate_helpers.noisy_constant_velocity)
+  evaluation.evaluate(config, policy=evaluation_helpers.noisy_constant_velocity)
   out = tmp_path / 'out'
   whole = _rows(out)
   assert len(whole) == 3
   # A kill after the first batch, in the middle of writing the second row.
   (out / 'per_scenario.jsonl').write_text(whole[0] + '\n' + whole[1][:40])
   (out / 'summary.json').unlink()
-  summary = evaluate.evaluate(
-      config, policy=evaluate_helpers.noisy_constant_velocity)
+  summary = evaluation.evaluate(
+      config, policy=evaluation_helpers.noisy_constant_velocity)
   assert summary['num_resumed'] == 1 and summary['num_scenarios'] == 3
   assert _rows(out) == whole
   assert json.loads((out / 'summary.json').read_text())['num_scenarios'] == 3
   # Another run's rows are not resumed: a new seed starts over.
   config.seed = 1
-  summary = evaluate.evaluate(
-      config, policy=evaluate_helpers.noisy_constant_velocity)
+  summary = evaluation.evaluate(
+      config, policy=evaluation_helpers.noisy_constant_velocity)
   assert summary['num_resumed'] == 0
   assert len(_rows(out)) == 3 and _rows(out) != whole
   # Everything written already: the summary is rebuilt from the rows.
-  again = evaluate.evaluate(
-      config, policy=evaluate_helpers.noisy_constant_velocity)
+  again = evaluation.evaluate(
+      config, policy=evaluation_helpers.noisy_constant_velocity)
   assert again['num_resumed'] == 3 and again['all'] == summary['all']
   # Records rewritten at the same path (a new suite version) are another
   # run's data: it starts over rather than keep the old rows.
   stat = path.stat()
   os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))
-  fresh = evaluate.evaluate(
-      config, policy=evaluate_helpers.noisy_constant_velocity)
+  fresh = evaluation.evaluate(
+      config, policy=evaluation_helpers.noisy_constant_velocity)
   assert fresh['num_resumed'] == 0 and fresh['all'] == summary['all']
 
 
@@ -340,12 +340,12 @@ from cplanner_jax import cli
 cli.initialize_distributed()
 import jax
 import ml_collections
-import evaluate_helpers
-from cplanner_jax import evaluate
+import evaluation_helpers
+from cplanner_jax import evaluation
 
 config = ml_collections.ConfigDict(json.loads(sys.argv[1]))
-summary = evaluate.evaluate(config,
-                            policy=evaluate_helpers.noisy_constant_velocity)
+summary = evaluation.evaluate(config,
+                            policy=evaluation_helpers.noisy_constant_velocity)
 print('PROCESS_EVAL_OK', jax.process_index(), summary['num_processes'],
       summary['num_scenarios'], summary['num_resumed'])
 """
@@ -358,7 +358,7 @@ def _run_processes(config, count):
   return distributed_helpers.run_processes(
       [sys.executable, '-c', _PROCESS_SCRIPT.format(tests=str(tests)),
        config.to_json()], count, dict(os.environ, JAX_PLATFORMS='cpu'),
-      cwd=tests.parent, timeout=300)
+      cwd=tests.parents[1], timeout=300)
 
 
 @pytest.mark.slow
@@ -389,8 +389,8 @@ def test_two_processes_read_their_own_shards_and_process_0_writes_the_rows(
                     'per_scenario.jsonl.process-0-of-2',
                     'per_scenario.jsonl.process-1-of-2']
   config.output_dir = str(tmp_path / 'one')
-  one_summary = evaluate.evaluate(
-      config, policy=evaluate_helpers.noisy_constant_velocity)
+  one_summary = evaluation.evaluate(
+      config, policy=evaluation_helpers.noisy_constant_velocity)
   assert _rows(two) == _rows(tmp_path / 'one')
   assert [json.loads(r)['index'] for r in _rows(two)] == [0, 2, 3, 4, 5]
   two_summary = json.loads((two / 'summary.json').read_text())

@@ -2,7 +2,7 @@
 
     python -m cplanner_jax.evaluate --config configs/reproduce.py
 
-For each method and evaluation seed it runs `evaluate.evaluate` (outputs in
+For each method and evaluation seed it runs `evaluator.evaluate` (outputs in
 `output_dir/<method>/seed_<s>/`, resumed where rows are already written),
 then reports OR / CR / PR as mean ± std over the seeds (sample std, ddof 1),
 mAR, and the same over the mean of the intention classes. A learned method
@@ -33,16 +33,16 @@ import pathlib
 import platform
 import subprocess
 import sys
+from typing import Callable
 
 import jax
 import ml_collections
 import numpy as np
 
-from cplanner_jax import evaluate as evaluate_lib
+from cplanner_jax.configs import methods
+from cplanner_jax.evaluation import evaluator
 
 METRICS = ('OR', 'CR', 'PR', 'mAR', 'failure')
-# Policies whose rows do not depend on the evaluation seed.
-DETERMINISTIC = ('expert', 'constant_velocity', 'plant', 'mlp_decoder')
 
 
 def is_reproduce_config(config: ml_collections.ConfigDict) -> bool:
@@ -65,7 +65,8 @@ def evaluation_config(config: ml_collections.ConfigDict, name: str,
   method_dir = pathlib.Path(config.output_dir) / name
   if training_seed is not None:
     method_dir = method_dir / f'training_seed_{training_seed}'
-  out.policy.name = method.policy
+  out.policy.name = methods.canonical_name(
+      method.policy, f'config.methods.{name}.policy')
   out.policy.label = name
   out.policy.checkpoint = (method.checkpoint if checkpoint is None
                            else checkpoint)
@@ -107,8 +108,14 @@ def aggregate(summaries: list[dict]) -> dict:
   }
 
 
-def run(config: ml_collections.ConfigDict) -> dict:
-  """Evaluates every method; returns (and writes) the table's content."""
+def run(config: ml_collections.ConfigDict,
+        evaluate: Callable[[ml_collections.ConfigDict], dict] = (
+            evaluator.evaluate)) -> dict:
+  """Evaluates every method; returns (and writes) the table's content.
+
+  `evaluate(evaluation config) -> summary` runs one method at one seed
+  (the evaluator; tests give known summaries instead).
+  """
   out_dir = pathlib.Path(config.output_dir)
   out_dir.mkdir(parents=True, exist_ok=True)
   seeds = [int(s) for s in config.seeds]
@@ -118,16 +125,18 @@ def run(config: ml_collections.ConfigDict) -> dict:
   if unknown:
     raise ValueError(f'config.table names {unknown}, which are not in '
                      f'config.methods ({sorted(config.methods)})')
+  policies = {name: methods.get(config.methods[name].policy,
+                                f'config.methods.{name}.policy')
+              for name in config.table}
   rows = {}
   for name in config.table:
     method = config.methods[name]
-    row = {'policy': method.policy, 'checkpoint': method.checkpoint,
+    row = {'policy': policies[name].name, 'checkpoint': method.checkpoint,
            'steps': method.steps, 'num_candidates': method.num_candidates,
            'budget': method.budget, 'size': method.size}
     runs = training_runs(method)
-    learned = method.policy in evaluate_lib.LEARNED_KINDS
     missing = [path for _, path in runs
-               if learned and not pathlib.Path(path).exists()]
+               if policies[name].learned and not pathlib.Path(path).exists()]
     if missing:
       row.update(status='not run',
                  reason=f'no checkpoint at config.methods.{name}.checkpoint='
@@ -136,7 +145,7 @@ def run(config: ml_collections.ConfigDict) -> dict:
       rows[name] = row
       continue
     run_seeds = seeds
-    if config.skip_deterministic_seeds and method.policy in DETERMINISTIC:
+    if config.skip_deterministic_seeds and policies[name].deterministic:
       run_seeds = seeds[:1]
     per_run = []
     for training_seed, checkpoint in runs:
@@ -145,7 +154,7 @@ def run(config: ml_collections.ConfigDict) -> dict:
         label = '' if training_seed is None else (
             f', training seed {training_seed}')
         print(f'reproduce: {name}{label}, seed {seed}')
-        summaries.append(evaluate_lib.evaluate(evaluation_config(
+        summaries.append(evaluate(evaluation_config(
             config, name, seed, training_seed, checkpoint)))
       per_run.append((training_seed, checkpoint, summaries))
     row.update(status='run', seeds=run_seeds,

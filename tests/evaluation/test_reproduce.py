@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from cplanner_jax import reproduce
 from cplanner_jax.configs import reproduce as reproduce_config
+from cplanner_jax.evaluation import reproduce
 
 
 def _summary(or_, cr, pr):
@@ -44,9 +44,8 @@ def result(tmp_path, monkeypatch):
     seen.append((key, eval_config.output_dir))
     return _summary(*_KNOWN[key])
 
-  monkeypatch.setattr(reproduce.evaluate_lib, 'evaluate', fake_evaluate)
   monkeypatch.setattr(reproduce.pathlib.Path, 'exists', lambda self: True)
-  out = reproduce.run(config)
+  out = reproduce.run(config, evaluate=fake_evaluate)
   return out, seen, tmp_path / 'out'
 
 

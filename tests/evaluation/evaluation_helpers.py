@@ -1,4 +1,8 @@
-"""A stochastic ego policy for the evaluator's randomness tests."""
+"""A stochastic ego policy for the evaluator's randomness tests.
+
+Imported by name (`import evaluation_helpers`): pytest puts this folder on
+`sys.path`; the subprocess scripts of `test_evaluate.py` put it there
+themselves."""
 
 import jax
 

@@ -10,24 +10,27 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cplanner_jax import evaluate, models, planning, reproduce, tokenize
+from cplanner_jax import evaluation, models, planning, tokenize
 from cplanner_jax.configs import evaluate as evaluate_config
+from cplanner_jax.configs import methods
 from cplanner_jax.configs import reproduce as reproduce_config
 from cplanner_jax.configs import training
 from cplanner_jax.data import datatypes, reader
+from cplanner_jax.evaluation import reproduce
 from cplanner_jax.planning import checkpoint
 from cplanner_jax.scenarios import generate
 from cplanner_jax.sim import env
 from cplanner_jax.sim.config import sim_config_from
 from cplanner_jax.train import trainer
 
-# policy name -> (policy.steps, policy.num_candidates, action horizon): the
-# samplers' other settings ride along.
+# policy name (every method of the registry) -> (policy.steps,
+# policy.num_candidates, action horizon): the samplers' other settings ride
+# along.
 CASES = {
     'expert': (None, 1, None),
     'constant_velocity': (None, 1, None),
     'plant': (None, 1, 2),
-    'mlp_decoder': (None, 1, 1),
+    'mlp': (None, 1, 1),
     'diffusion': (3, 1, 1),
     'consistency': (2, 4, 3),
 }
@@ -58,9 +61,9 @@ def learned(tmp_path_factory):
   with perturbed weights, written the way the trainer writes them."""
   out = {}
   for seed, (name, (_, _, horizon)) in enumerate(CASES.items()):
-    if name not in evaluate.LEARNED_KINDS:
+    if not methods.METHODS[name].learned:
       continue
-    config = training.get_config(evaluate.LEARNED_KINDS[name], 'tiny')
+    config = training.get_config(name, 'tiny')
     config.planner.action.horizon = horizon
     workdir = tmp_path_factory.mktemp(name)
     run = trainer.Trainer(config, workdir)
@@ -131,7 +134,7 @@ def test_every_policy_name_drives_full_episodes(name, records, checkpoints,
                                                 learned, tmp_path):
   config = _config(tmp_path, records, name, checkpoints)
   config.save_trajectories = True
-  summary = evaluate.evaluate(config)
+  summary = evaluation.evaluate(config)
   assert summary['num_scenarios'] == 2 and summary['policy'] == name
   rows = [json.loads(line) for line in
           (tmp_path / name / 'per_scenario.jsonl').read_text().splitlines()]
@@ -244,7 +247,7 @@ def test_a_rendered_rollout_reads_back_as_a_video(records, checkpoints,
   from cplanner_jax.visualize import rollout  # pylint: disable=g-import-not-at-top
   config = _config(tmp_path, records, 'consistency', checkpoints)
   config.save_trajectories = True
-  evaluate.evaluate(config)
+  evaluation.evaluate(config)
   saved = dict(np.load(next((tmp_path / 'consistency' / 'trajectories')
                             .glob('*.npz'))))
   # The per-step plans: 80 steps x K 4 candidates x H 3 poses.
