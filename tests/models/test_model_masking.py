@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import models_testlib as lib
+from cplanner_jax.configs.methods import KINDS
 from cplanner_jax.tokenize.layouts import TokenType
 
-KINDS = ('consistency', 'diffusion', 'mlp', 'plant')
 A = 3 * lib.HORIZON
 
 

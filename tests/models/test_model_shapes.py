@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import pytest
 
 import models_testlib as lib
+from cplanner_jax.configs.methods import KINDS
 
-KINDS = ('consistency', 'diffusion', 'mlp', 'plant')
 WIDTH = 32  # the tiny encoder and decoder width
 
 
