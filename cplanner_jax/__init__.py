@@ -1,10 +1,12 @@
 """cplanner_jax: ConsistencyPlanner in pure JAX/Flax.
 
-Layers, each importing only those before it:
-  data -> sim -> scenarios -> tokenize -> generative -> models ->
+Layers, each importing only its own and those before it (drawn in
+`docs/development.md`, checked by `tests/test_structure.py`):
+  data -> sim -> scenarios -> configs -> tokenize -> models, generative ->
   planning -> evaluation -> train, visualize; the command lines
-  (`evaluate`, `demo`, ...) on top. `configs` (the defaults and the method
-  registry, `configs/methods.py`) reads no layer above `sim`.
+  (`evaluate`, `demo`) on top. `configs` holds the defaults and the method
+  registry (`configs/methods.py`); its suite defaults come from the
+  scenario family registry.
 """
 
 __version__ = '0.1.0'
