@@ -10,6 +10,7 @@ generator's `--config`) resolve it through `load`: a bare name ('suite' or
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import importlib
 import importlib.util
@@ -17,6 +18,7 @@ import os
 import pathlib
 import pkgutil
 import types
+import typing
 from typing import Any
 
 import ml_collections
@@ -24,11 +26,24 @@ import ml_collections
 PACKAGE = 'cplanner_jax.configs'
 
 
+def _defines_get_config(path: str) -> bool:
+  """Whether the module at `path` defines a top-level `get_config`."""
+  tree = ast.parse(pathlib.Path(path).read_text(), path)
+  return any(isinstance(node, ast.FunctionDef) and node.name == 'get_config'
+             for node in tree.body)
+
+
 def names() -> tuple[str, ...]:
-  """The package's configs ('evaluate', 'suite', 'tokenizer')."""
+  """The package's configs: its modules with a `get_config()` ('evaluate',
+  'suite', 'tokenizer', ...; not the method registry `methods`).
+
+  Read from the source, so that listing them imports none of them.
+  """
   package = importlib.import_module(PACKAGE)
-  return tuple(sorted(m.name for m in pkgutil.iter_modules(package.__path__)
-                      if not m.ispkg))
+  return tuple(sorted(
+      m.name for m in pkgutil.iter_modules(package.__path__)
+      if not m.ispkg and _defines_get_config(
+          os.path.join(m.module_finder.path, f'{m.name}.py'))))
 
 
 def _package_name(name_or_path: str | os.PathLike) -> str | None:
@@ -95,3 +110,47 @@ def dataclass_from_mapping(cls: type, values: Any, where: str) -> Any:
     raise ValueError(f'{where}: unknown field(s) {unknown}; expected a '
                      f'subset of {sorted(known)}')
   return cls(**values)
+
+
+def _optional_type(hint: Any) -> type | None:
+  """`X` of a field annotated `X | None` (or `Optional[X]`), else None."""
+  args = [a for a in typing.get_args(hint) if a is not type(None)]
+  if len(args) == 1 and len(typing.get_args(hint)) == 2:
+    return args[0]
+  return None
+
+
+def config_dict_from(instance: Any, *, omit: tuple[str, ...] = ()
+                     ) -> ml_collections.ConfigDict:
+  """The fields of dataclass `instance`, in their order, as a `ConfigDict`.
+
+  This is how an `ml_collections` config takes its defaults from the frozen
+  dataclass that owns them, instead of typing the numbers again. A nested
+  dataclass becomes a nested ConfigDict; a None field of type `X | None` a
+  placeholder of `X`, so that `--config.<field>=` still parses an `X`. The
+  inverse is `dataclass_from_mapping` (per section).
+
+  Args:
+    instance: a dataclass instance (e.g. `sim.config.PROTOCOL`).
+    omit: fields to leave out (e.g. a section the command line does not
+      expose).
+  """
+  if not dataclasses.is_dataclass(instance) or isinstance(instance, type):
+    raise TypeError(f'config_dict_from: expected a dataclass instance, got '
+                    f'{instance!r}')
+  hints = typing.get_type_hints(type(instance))
+  config = ml_collections.ConfigDict()
+  for field in dataclasses.fields(instance):
+    if field.name in omit:
+      continue
+    value = getattr(instance, field.name)
+    if dataclasses.is_dataclass(value):
+      value = config_dict_from(value)
+    elif value is None:
+      inner = _optional_type(hints[field.name])
+      if inner is None:
+        raise TypeError(f'config_dict_from: {type(instance).__name__}.'
+                        f'{field.name} is None but not typed `X | None`')
+      value = ml_collections.config_dict.placeholder(inner)
+    config[field.name] = value
+  return config

@@ -10,13 +10,18 @@ from cplanner_jax.configs import evaluate, suite, tokenizer
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def test_names_are_the_package_modules():
+def test_names_are_the_package_modules_with_a_get_config():
   package_files = {f.stem for f in (ROOT / 'cplanner_jax' / 'configs')
                    .glob('*.py') if f.stem != '__init__'}
-  assert set(config_files.names()) == package_files
-  assert {'evaluate', 'suite', 'tokenizer'} <= package_files
+  configs = {stem for stem in package_files
+             if 'def get_config(' in (ROOT / 'cplanner_jax' / 'configs' /
+                                      f'{stem}.py').read_text()}
+  assert set(config_files.names()) == configs
+  assert {'evaluate', 'suite', 'tokenizer'} <= configs
+  # The method registry is a module of the package but no config.
+  assert 'methods' in package_files and 'methods' not in configs
   # Every repository config file has its defaults in the package.
-  assert {f.stem for f in (ROOT / 'configs').glob('*.py')} <= package_files
+  assert {f.stem for f in (ROOT / 'configs').glob('*.py')} <= configs
 
 
 @pytest.mark.parametrize('module', [evaluate, suite, tokenizer])

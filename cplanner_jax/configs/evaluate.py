@@ -7,11 +7,15 @@
 Defaults are the planning protocol (`cplanner_jax.sim.config.PROTOCOL`, after
 `docs/LATENTDRIVER.md`): the planning harness's environment with IDM agents,
 DeltaLocal waypoints, 80 steps from frame 10, the SDC scored alone with exact
-metrics.
+metrics. `sim` is built from `PROTOCOL` and the padding from
+`cplanner_jax.data.datatypes.PaddingConfig`, their owners; the rest (data,
+policy, metrics, batching, outputs) is owned here.
 """
 
 import ml_collections
 
+from cplanner_jax import config_files
+from cplanner_jax.data import datatypes
 from cplanner_jax.sim.config import PROTOCOL
 
 
@@ -27,9 +31,10 @@ def get_config() -> ml_collections.ConfigDict:
   # Evaluate the first this many records of the spec (-1: all); a bad one
   # among them counts (`reader.read_indexed_scenarios`).
   config.data.max_scenarios = -1
-  # WOMD v1.1 padding: 128 objects, 20,000 roadgraph points.
-  config.data.max_num_objects = 128
-  config.data.max_num_roadgraph_points = 20_000
+  # WOMD v1.1 padding, owned by the data layer (`PaddingConfig`).
+  padding = datatypes.PaddingConfig()
+  config.data.max_num_objects = padding.max_num_objects
+  config.data.max_num_roadgraph_points = padding.max_num_roadgraph_points
 
   config.policy = ml_collections.ConfigDict()
   # A method of `cplanner_jax.configs.methods`: 'expert' |
@@ -46,25 +51,15 @@ def get_config() -> ml_collections.ConfigDict:
   config.policy.steps = ml_collections.config_dict.placeholder(int)
   config.policy.num_candidates = 1
 
-  # `cplanner_jax.sim.config.SimConfig` fields. The defaults are the planning
-  # protocol, defined once in `cplanner_jax.sim.config.PROTOCOL`.
-  config.sim = ml_collections.ConfigDict()
-  # 'harness' (the planning harness: every non-SDC IDM-driven, no object the
-  # agents drive enters after frame 10 while log-replayed ones appear as
-  # logged, agents at their route's end removed above 1 m/s)
-  # | 'waymax' (upstream Waymax's planning environment).
-  config.sim.environment = PROTOCOL.environment
-  config.sim.agents = PROTOCOL.agents  # 'idm' | 'log' | 'constant_velocity'
-  config.sim.dynamics = PROTOCOL.dynamics  # waypoint actions (dx, dy, dyaw)
-  # Overrides of the environment's own setting (None keeps it).
-  config.sim.invalidate_on_end = ml_collections.config_dict.placeholder(bool)
-  # True: every object may enter after frame 10; False: none.
-  config.sim.allow_new_objects = ml_collections.config_dict.placeholder(bool)
-  # Only the 'waymax' environment excludes frame-0 overlaps from IDM.
-  config.sim.fix_frame0_overlap_quirk = PROTOCOL.fix_frame0_overlap_quirk
-  config.sim.num_steps = PROTOCOL.num_steps  # frames 10 -> 90
-  # 'jax' (this package) | 'waymax' (real Waymax, installed from source).
-  config.sim.backend = 'jax'
+  # The fields of `cplanner_jax.sim.config.SimConfig` (its docstring says
+  # what each means), at the planning protocol `PROTOCOL`, their one owner:
+  # environment 'harness' | 'waymax'; agents 'idm' | 'log' |
+  # 'constant_velocity'; dynamics (the ego's waypoint actions); the
+  # overrides invalidate_on_end and allow_new_objects (None keeps the
+  # environment's); num_steps (frames 10 -> 90); backend 'jax' | 'waymax'.
+  # IDM's parameters (`sim.idm`) are not exposed: the protocol fixes them,
+  # and a run's fingerprint (the resumable rows) holds this section.
+  config.sim = config_files.config_dict_from(PROTOCOL, omit=('idm',))
 
   config.metrics = ml_collections.ConfigDict()
   # The SDC's off-road by the brute-force nearest road-edge point (exact

@@ -10,6 +10,8 @@ what is tracked.
 
 import ml_collections
 
+from cplanner_jax.data import datatypes
+
 
 def get_config() -> ml_collections.ConfigDict:
   config = ml_collections.ConfigDict()
@@ -34,10 +36,11 @@ def get_config() -> ml_collections.ConfigDict:
   # Validation thresholds (the bicycle envelope of docs/WAYMAX.md's dynamics).
   config.max_abs_accel = 6.0
   config.max_abs_curvature = 0.3
-  # Padding: identical to real WOMD (PaddingConfig()).
-  config.max_num_objects = 128
-  config.max_num_roadgraph_points = 20_000
-  config.num_traffic_lights = 16
+  # Padding: identical to real WOMD, owned by the data layer.
+  padding = datatypes.PaddingConfig()
+  config.max_num_objects = padding.max_num_objects
+  config.max_num_roadgraph_points = padding.max_num_roadgraph_points
+  config.num_traffic_lights = padding.num_traffic_lights
   # Scenarios per output shard when --shards is not given.
   config.scenarios_per_shard = 1000
   return config

@@ -26,6 +26,7 @@ from cplanner_jax.configs import planner as planner_config
 from cplanner_jax.configs import suite as suite_config
 from cplanner_jax.configs import reproduce as reproduce_config
 from cplanner_jax.configs import tokenizer as tokenizer_config
+from cplanner_jax.data import datatypes
 
 # WOMD v1.1 training split (docs/PAPER.md).
 WOMD_TRAIN_SCENARIOS = 487_002
@@ -78,8 +79,10 @@ def get_config(kind: str = 'consistency',
   # The TFDS array_record dataset is built here on first use (a changed
   # source, padding or tokenizer builds a new one beside it).
   config.data.tfds_dir = 'data_cache/tfds'
-  config.data.max_num_objects = 128
-  config.data.max_num_roadgraph_points = 20_000
+  # WOMD v1.1 padding, owned by the data layer (`PaddingConfig`).
+  padding = datatypes.PaddingConfig()
+  config.data.max_num_objects = padding.max_num_objects
+  config.data.max_num_roadgraph_points = padding.max_num_roadgraph_points
   config.data.frames_per_scenario = 1
   # Frames a sample may be drawn at (the closed loop plans at 10 .. 89).
   config.data.frame_range = (10, 89)
