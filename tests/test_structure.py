@@ -20,11 +20,14 @@ LAYERS = (
     ('data',),
     ('sim',),
     ('scenarios',),
-    # The package defaults: they read the simulator's protocol and the
-    # suite's family registry, and every layer above builds from them.
-    ('configs',),
     ('tokenize',),
-    ('models', 'generative'),
+    ('generative',),
+    # The package's ml_collections defaults, built from the frozen
+    # dataclasses of the layers below (the padding, the protocol, the
+    # tokenizer, the generative core), and the method registry; the layers
+    # above take their settings from them.
+    ('configs',),
+    ('models',),
     ('planning',),
     ('evaluation',),
     ('train', 'visualize'),

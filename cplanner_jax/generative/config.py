@@ -1,11 +1,11 @@
 """Frozen (hashable, jit-static) settings of the generative core.
 
-The numbers live in one place, `cplanner_jax/configs/generative.py` (the
-project's `ml_collections` config; the repository's `configs/generative.py`
-re-exports it): every dataclass here takes its field defaults from that
-module's `get_config()`, and `from_config` turns an edited ConfigDict of the
-same sections into a `GenerativeConfig`. That config module is a leaf (it
-imports only ml_collections), and `config_files` is the project's shared
+The numbers live in one place, the field defaults of the dataclasses here,
+with their sources. The project's `ml_collections` config
+(`cplanner_jax/configs/generative.py`, re-exported by the repository's
+`configs/generative.py`) is built from them (`to_dict`), and `from_config`
+turns an edited ConfigDict of the same sections back into a
+`GenerativeConfig`. `config_files` is the project's shared
 section-to-dataclass conversion, so `generative/` imports no other layer.
 """
 
@@ -16,7 +16,6 @@ import math
 from typing import Any, Mapping
 
 from cplanner_jax import config_files
-from cplanner_jax.configs import generative as generative_config
 
 # Names accepted for `ConsistencyConfig.loss`.
 LOSS_NAMES = ('recon', 'ict', 'distill')
@@ -26,10 +25,6 @@ SOLVER_NAMES = ('heun', 'euler')
 DISTANCE_NAMES = ('l2', 'pseudo_huber')
 # Names accepted for `DPMSolverConfig.grid`.
 GRID_NAMES = ('logsnr', 'karras')
-
-# The defaults of every field below (read once, at import).
-_DEFAULTS = generative_config.get_config()
-
 
 def _where(section: str, name: str) -> str:
   """The field's path in the ml_collections config ('' = top level)."""
@@ -65,12 +60,23 @@ class KarrasSchedule:
       (`consistency.time_input`).
   """
 
-  eps: float = _DEFAULTS.schedule.eps
-  t_max: float = _DEFAULTS.schedule.t_max
-  num_steps: int = _DEFAULTS.schedule.num_steps
-  rho: float = _DEFAULTS.schedule.rho
-  sigma_data: float = _DEFAULTS.schedule.sigma_data
-  time_scale: float = _DEFAULTS.schedule.time_scale
+  # Karras boundaries and the consistency preconditioning (docs/PAPER.md:
+  # eps 0.002, T 80, N 40, rho 7).
+  eps: float = 0.002
+  t_max: float = 80.0
+  num_steps: int = 40
+  rho: float = 7.0
+  # The data scale of the planner's actions in both of their encodings
+  # (models/actions.py): range-normalised to [-1, 1] (configs written
+  # before standardisation), or standardised per dimension from the
+  # training data to mean 0 and std sigma_data exactly
+  # (`planner.action.standardize`, the default), so that braking (a
+  # residual of ~0.01 on the [-1, 1] range) and small steering corrections
+  # are decisions at the scale the preconditioning and the noise levels are
+  # built for.
+  sigma_data: float = 0.5
+  # openai's consistency models: 1000 * 0.25 ln t.
+  time_scale: float = 250.0
 
   def __post_init__(self):
     _check_positive('KarrasSchedule', 'schedule', eps=self.eps, rho=self.rho,
@@ -98,12 +104,14 @@ class ICTConfig:
       unset; `ConsistencyConfig(loss='ict')` requires it).
   """
 
-  p_mean: float = _DEFAULTS.ict.p_mean
-  p_std: float = _DEFAULTS.ict.p_std
-  s0: int = _DEFAULTS.ict.s0
-  s1: int = _DEFAULTS.ict.s1
-  huber_c_scale: float = _DEFAULTS.ict.huber_c_scale
-  total_steps: int | None = _DEFAULTS.ict.total_steps
+  # Song & Dhariwal 2023's settings.
+  p_mean: float = -1.1
+  p_std: float = 2.0
+  s0: int = 10
+  s1: int = 1280
+  huber_c_scale: float = 0.00054
+  # Only the trainer knows K, so loss='ict' requires it set.
+  total_steps: int | None = None
 
   def __post_init__(self):
     _check_positive('ICTConfig', 'ict', p_std=self.p_std, s0=self.s0,
@@ -144,9 +152,9 @@ class DistillConfig:
     huber_c_scale: c = huber_c_scale * sqrt(dim) for 'pseudo_huber'.
   """
 
-  solver: str = _DEFAULTS.distill.solver
-  distance: str = _DEFAULTS.distill.distance
-  huber_c_scale: float = _DEFAULTS.distill.huber_c_scale
+  solver: str = 'heun'
+  distance: str = 'l2'
+  huber_c_scale: float = ICTConfig.huber_c_scale
 
   def __post_init__(self):
     _check_choice('DistillConfig', 'distill', 'solver', self.solver,
@@ -172,7 +180,10 @@ class ReconConfig:
       time); the others are uniform over t_1 .. t_{N-1} (T included).
   """
 
-  t_max_share: float = _DEFAULTS.recon.t_max_share
+  # The paper puts 1 / (N - 1) = 2.6 % at T. Half: one-step planning is
+  # the default policy, and the other half keeps the boundaries that
+  # multistep sampling queries trained (1.3 % each). 0: the paper's loss.
+  t_max_share: float = 0.5
 
   def __post_init__(self):
     _check_share('ReconConfig', 'recon', 't_max_share', self.t_max_share)
@@ -190,7 +201,8 @@ class ConsistencyConfig:
     distill: distillation settings (loss='distill').
   """
 
-  loss: str = _DEFAULTS.loss
+  # 'recon': the paper's L1 x0-regression, the reproduction default.
+  loss: str = 'recon'
   schedule: KarrasSchedule = KarrasSchedule()
   recon: ReconConfig = ReconConfig()
   ict: ICTConfig = ICTConfig()
@@ -220,13 +232,20 @@ class EDMConfig:
     sigma_data: preconditioning data standard deviation.
   """
 
-  p_mean: float = _DEFAULTS.edm.p_mean
-  p_std: float = _DEFAULTS.edm.p_std
-  log_uniform_share: float = _DEFAULTS.edm.log_uniform_share
-  sigma_min: float = _DEFAULTS.edm.sigma_min
-  sigma_max: float = _DEFAULTS.edm.sigma_max
-  c_noise_scale: float = _DEFAULTS.edm.c_noise_scale
-  sigma_data: float = _DEFAULTS.edm.sigma_data
+  # EDM's lognormal puts 0.2 % of samples above sigma 10.
+  p_mean: float = -1.2
+  p_std: float = 1.2
+  # DPM-Solver's first calls are at sigma 80, 28 and 9.6. 0.3 puts ~6 % of
+  # samples above sigma 10 and about 3 % in each of the 10 log-spaced
+  # solver intervals, while 70 % stay on the lognormal, where the loss is
+  # hardest (sigma ~ sigma_data). 0: EDM's lognormal alone.
+  log_uniform_share: float = 0.3
+  # The consistency schedule's range and data scale, so that by default
+  # both decoders see one noise range.
+  sigma_min: float = KarrasSchedule.eps
+  sigma_max: float = KarrasSchedule.t_max
+  c_noise_scale: float = 0.25
+  sigma_data: float = KarrasSchedule.sigma_data
 
   def __post_init__(self):
     _check_positive('EDMConfig', 'edm', p_std=self.p_std,
@@ -253,11 +272,12 @@ class DPMSolverConfig:
     rho: the 'karras' grid's exponent.
   """
 
-  num_steps: int = _DEFAULTS.dpm_solver.num_steps
-  grid: str = _DEFAULTS.dpm_solver.grid
-  sigma_min: float = _DEFAULTS.dpm_solver.sigma_min
-  sigma_max: float = _DEFAULTS.dpm_solver.sigma_max
-  rho: float = _DEFAULTS.dpm_solver.rho
+  num_steps: int = 10
+  grid: str = 'logsnr'
+  # The consistency schedule's range (and its rho for the 'karras' grid).
+  sigma_min: float = KarrasSchedule.eps
+  sigma_max: float = KarrasSchedule.t_max
+  rho: float = KarrasSchedule.rho
 
   def __post_init__(self):
     _check_choice('DPMSolverConfig', 'dpm_solver', 'grid', self.grid,
@@ -275,7 +295,8 @@ class DPMSolverConfig:
 
 @dataclasses.dataclass(frozen=True)
 class GenerativeConfig:
-  """All of `cplanner_jax/configs/generative.py`, as dataclasses."""
+  """The whole generative core's settings (the sections of
+  `cplanner_jax/configs/generative.py`)."""
 
   consistency: ConsistencyConfig = ConsistencyConfig()
   edm: EDMConfig = EDMConfig()
@@ -321,13 +342,18 @@ def from_config(config: Any) -> GenerativeConfig:
       **{k: parts[k] for k in ('edm', 'dpm_solver') if k in parts})
 
 
+def sections(config: GenerativeConfig) -> dict[str, Any]:
+  """The dataclass of each section of the ml_collections config, by section
+  name, in the config's order (`schedule`, `recon`, `ict`, `distill`, `edm`,
+  `dpm_solver`; `loss` is the one top-level field)."""
+  c = config.consistency
+  return {'schedule': c.schedule, 'recon': c.recon, 'ict': c.ict,
+          'distill': c.distill, 'edm': config.edm,
+          'dpm_solver': config.dpm_solver}
+
+
 def to_dict(config: GenerativeConfig) -> Mapping[str, Any]:
   """The inverse of `from_config`: the sections as plain dicts."""
-  c = config.consistency
-  return {'loss': c.loss,
-          'schedule': dataclasses.asdict(c.schedule),
-          'recon': dataclasses.asdict(c.recon),
-          'ict': dataclasses.asdict(c.ict),
-          'distill': dataclasses.asdict(c.distill),
-          'edm': dataclasses.asdict(config.edm),
-          'dpm_solver': dataclasses.asdict(config.dpm_solver)}
+  return {'loss': config.consistency.loss,
+          **{name: dataclasses.asdict(section)
+             for name, section in sections(config).items()}}

@@ -1,30 +1,32 @@
 """Tokenizer settings as a frozen (hashable, jit-static) dataclass.
 
-The numbers live in one place, `cplanner_jax/configs/tokenizer.py` (the
-project's `ml_collections` config, with their sources; the repository's
-`configs/tokenizer.py` re-exports it): this class takes its field defaults
-from that module's `get_config()`, so `TokenizerConfig()` is the default
-layout and `TokenizerConfig.for_layout('latentdriver')` that module's
-variant. `TokenizerConfig.from_config` turns any ConfigDict of the same
-fields into this class.
+`TokenizerConfig` owns every number of the scene tokenizer: its field
+defaults are the project's layout, and `TokenizerConfig.for_layout(
+'latentdriver')` the LatentDriver harness' variant. The `ml_collections`
+config of the command lines (`cplanner_jax/configs/tokenizer.py`, re-exported
+by the repository's `configs/tokenizer.py`) is built from this class, and
+`TokenizerConfig.from_config` turns an edited ConfigDict of the same fields
+back into it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Mapping
 
 from cplanner_jax import config_files
-from cplanner_jax.configs import tokenizer as tokenizer_config
 
 LAYOUTS = ('default', 'latentdriver')
-# The defaults of every field below (read once, at import).
-_DEFAULTS = tokenizer_config.get_config()
+# The fields in which a layout differs from the defaults: that harness
+# feeds raw m / deg / m/s (docs/LATENTDRIVER.md; `layouts.py` lists every
+# other difference, all in how tokens are laid out, none in these numbers).
+LAYOUT_FIELDS = {'default': {}, 'latentdriver': {'normalize': False}}
 
 
 @dataclasses.dataclass(frozen=True)
 class TokenizerConfig:
-  """Every number of the scene tokenizer (`cplanner_jax/configs/tokenizer.py`).
+  """Every number of the scene tokenizer.
 
   Attributes:
     layout: 'default' (this project: nearest-first selection, masks,
@@ -56,27 +58,39 @@ class TokenizerConfig:
       `num_route_points * route_point_spacing`).
   """
 
-  layout: str = _DEFAULTS.layout
-  fov_length: float = _DEFAULTS.fov_length
-  fov_width: float = _DEFAULTS.fov_width
-  num_road_tokens: int = _DEFAULTS.num_road_tokens
-  num_route_tokens: int = _DEFAULTS.num_route_tokens
-  num_neighbours: int = _DEFAULTS.num_neighbours
-  rdp_epsilon: float = _DEFAULTS.rdp_epsilon
-  max_segment_length: float = _DEFAULTS.max_segment_length
-  road_width: float = _DEFAULTS.road_width
-  max_road_segments: int = _DEFAULTS.max_road_segments
-  max_route_segments: int = _DEFAULTS.max_route_segments
-  num_route_points: int = _DEFAULTS.num_route_points
-  route_point_spacing: float = _DEFAULTS.route_point_spacing
-  normalize: bool = _DEFAULTS.normalize
-  x_scale: float = _DEFAULTS.x_scale
-  y_scale: float = _DEFAULTS.y_scale
-  size_scale: float = _DEFAULTS.size_scale
-  yaw_scale: float = _DEFAULTS.yaw_scale
-  speed_scale: float = _DEFAULTS.speed_scale
-  id_scale: float = _DEFAULTS.id_scale
-  route_xy_scale: float = _DEFAULTS.route_xy_scale
+  layout: str = 'default'
+  # Field of view in the ego frame (docs/PAPER.md): x in [-40, 40], y in
+  # [-10, 10] m, borders inside.
+  fov_length: float = 80.0
+  fov_width: float = 20.0
+  # Tokens: N_rd road, N_rt route, N_neighbor neighbours (+ 1 ego) = 188.
+  num_road_tokens: int = 40
+  num_route_tokens: int = 20
+  num_neighbours: int = 127
+  # Rectangles: RDP tolerance (m), split length (m), road width (m).
+  rdp_epsilon: float = 0.5
+  max_segment_length: float = 10.0
+  road_width: float = 0.5
+  # Static padding per scenario: LatentDriver stores 1000 road segments; the
+  # route of a 9.1 s log needs < 128 (<= 90 segments + 1 per 10 m).
+  max_road_segments: int = 1000
+  max_route_segments: int = 128
+  # S_route: 20 points every 2 m of logged arc length from the ego's
+  # projection (40 m, the FOV's front half).
+  num_route_points: int = 20
+  route_point_spacing: float = 2.0
+  # Normalisation of the default layout (feature / scale): x / 40, y / 10
+  # (FOV half extents), w, h / 10 (max segment length), yaw / pi (rad),
+  # speed / 30 (IDM desired speed, m/s), id / 100, S_route x, y / 40 (its
+  # span).
+  normalize: bool = True
+  x_scale: float = 40.0
+  y_scale: float = 10.0
+  size_scale: float = 10.0
+  yaw_scale: float = math.pi
+  speed_scale: float = 30.0
+  id_scale: float = 100.0
+  route_xy_scale: float = 40.0
 
   def __post_init__(self):
     if self.layout not in LAYOUTS:
@@ -120,9 +134,14 @@ class TokenizerConfig:
   @classmethod
   def for_layout(cls, layout: str = 'default',
                  **overrides) -> 'TokenizerConfig':
-    """`cplanner_jax.configs.tokenizer`'s `get_config(layout)`, overridden."""
-    values = tokenizer_config.get_config(layout).to_dict()
-    return cls.from_config({**values, **overrides})
+    """The defaults of `layout` (one of `LAYOUTS`; '' is 'default'), with
+    `overrides` (fields of this class; an unknown one raises, named)."""
+    layout = layout or 'default'
+    if layout not in LAYOUT_FIELDS:
+      raise ValueError(f'TokenizerConfig: unknown layout {layout!r} '
+                       f'(expected one of {LAYOUTS})')
+    return cls.from_config({'layout': layout, **LAYOUT_FIELDS[layout],
+                            **overrides})
 
   @classmethod
   def from_config(cls, config: Any) -> 'TokenizerConfig':

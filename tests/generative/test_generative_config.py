@@ -1,4 +1,5 @@
-"""`configs/generative.py` and the frozen dataclasses built from it."""
+"""The generative core's frozen dataclasses and `configs/generative.py`,
+the ConfigDict built from them."""
 
 import dataclasses
 import pathlib

@@ -1,7 +1,8 @@
-"""TokenizerConfig's defaults are the paper's numbers, from one module.
+"""TokenizerConfig's defaults are the paper's numbers, from one owner.
 
-The numbers are written in `cplanner_jax/configs/tokenizer.py`; the
-repository's `configs/tokenizer.py` re-exports them for `--config` command
+The numbers are written once, as `TokenizerConfig`'s field defaults;
+`cplanner_jax/configs/tokenizer.py` builds its ConfigDict from them and the
+repository's `configs/tokenizer.py` re-exports it for `--config` command
 lines. These tests state the numbers themselves (so an edit of the config
 module fails here) and check every route in: the package module, the
 repository file, `for_layout`, `--config` overrides and `from_config`.
