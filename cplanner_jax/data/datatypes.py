@@ -117,11 +117,24 @@ class PaddingConfig:
   field of view around any pose of the log, whatever its heading.
   """
 
+  # WOMD v1.1's padding: the one place these numbers are written (the
+  # configs read them from here).
   max_num_objects: int = 128
   max_num_roadgraph_points: int = 20_000
   num_traffic_lights: int = 16
   num_frames: int = NUM_FRAMES
   roadgraph_keep_radius: float = 80.0
+
+  @classmethod
+  def from_section(cls, section: Any) -> 'PaddingConfig':
+    """The padding a config section names: its fields that are this
+    class's (the training and evaluation configs' `data`, the suite config
+    itself), the others at their defaults. The section's other fields
+    (paths, formats) are not the padding's, so they are not an error."""
+    if isinstance(section, cls):
+      return section
+    return cls(**{f.name: section[f.name] for f in dataclasses.fields(cls)
+                  if f.name in section})
 
 
 def wrap_yaw(yaw):

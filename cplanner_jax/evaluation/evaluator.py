@@ -215,9 +215,7 @@ def evaluate(config: ml_collections.ConfigDict,
   read_path = None
   if scenarios is None:
     read_path = config.data.path
-    padding = datatypes.PaddingConfig(
-        max_num_objects=config.data.max_num_objects,
-        max_num_roadgraph_points=config.data.max_num_roadgraph_points)
+    padding = datatypes.PaddingConfig.from_section(config.data)
     indexed = reader.read_indexed_scenarios(
         config.data.path, part=process, num_parts=processes,
         padding=padding, record_format=config.data.record_format,

@@ -132,10 +132,7 @@ def generate_one(family: str, split: str, seed: int, index: int, config,
   if validate_fn is None:
     from cplanner_jax.scenarios import validate as validate_lib
     validate_fn = validate_lib.score
-  padding = datatypes.PaddingConfig(
-      max_num_objects=config.max_num_objects,
-      max_num_roadgraph_points=config.max_num_roadgraph_points,
-      num_traffic_lights=config.num_traffic_lights)
+  padding = datatypes.PaddingConfig.from_section(config)
   rejections, errors = {}, []
   last_error = None
 

@@ -470,9 +470,7 @@ def prepare_dataset(config: ml_collections.ConfigDict
   kwargs = dict(
       data_dir=str(data.tfds_dir), sources={'train': str(data.train_path)},
       tokenizer=tokenize.TokenizerConfig.from_config(config.tokenizer),
-      padding=datatypes.PaddingConfig(
-          max_num_objects=data.max_num_objects,
-          max_num_roadgraph_points=data.max_num_roadgraph_points),
+      padding=datatypes.PaddingConfig.from_section(data),
       record_format=data.record_format)
   if _is_main():
     builder = dataset_lib.prepare(**kwargs)

@@ -96,9 +96,7 @@ def load_validation(config: ml_collections.ConfigDict,
   """(scenarios [V], statics [V]) of the fixed validation shard: the first
   `config.validation.num_scenarios` of `config.validation.path`."""
   cfg = config.validation
-  padding = datatypes.PaddingConfig(
-      max_num_objects=config.data.max_num_objects,
-      max_num_roadgraph_points=config.data.max_num_roadgraph_points)
+  padding = datatypes.PaddingConfig.from_section(config.data)
   scenarios = []
   for scenario in reader.read_scenarios(cfg.path, padding=padding,
                                         skip_bad=True):

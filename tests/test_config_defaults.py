@@ -1,0 +1,239 @@
+"""Every default has one owner: the frozen dataclass of its layer.
+
+The `ml_collections` configs of `cplanner_jax/configs/` are built from those
+dataclasses (`config_files.config_dict_from`), never by typing a number
+again; the layers below `configs` do not read a `get_config()`; and each
+dataclass survives its trip through a ConfigDict (docs/development.md,
+"Configuration: who owns what").
+"""
+
+import ast
+import dataclasses
+import io
+import pathlib
+import subprocess
+import sys
+import tokenize as tokenize_module
+
+import ml_collections
+import pytest
+
+from cplanner_jax import config_files
+from cplanner_jax import generative
+from cplanner_jax.configs import evaluate as evaluate_config
+from cplanner_jax.configs import generative as generative_config
+from cplanner_jax.configs import methods
+from cplanner_jax.configs import planner as planner_config
+from cplanner_jax.configs import suite as suite_config
+from cplanner_jax.configs import tokenizer as tokenizer_config
+from cplanner_jax.configs import training
+from cplanner_jax.data import datatypes
+from cplanner_jax.sim import config as sim_config
+from cplanner_jax.tokenize import TokenizerConfig
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+CONFIG_SOURCES = sorted((ROOT / 'cplanner_jax' / 'configs').glob('*.py'))
+
+# A config section (the attribute a field is assigned under) -> the
+# dataclass that owns its fields' defaults.
+SECTION_OWNERS = {
+    'data': datatypes.PaddingConfig,
+    'sim': sim_config.SimConfig,
+    'tokenizer': TokenizerConfig,
+    'schedule': generative.KarrasSchedule,
+    'recon': generative.ReconConfig,
+    'ict': generative.ICTConfig,
+    'distill': generative.DistillConfig,
+    'edm': generative.EDMConfig,
+    'dpm_solver': generative.DPMSolverConfig,
+}
+# Modules whose top-level fields are a dataclass's.
+MODULE_OWNERS = {
+    'suite': datatypes.PaddingConfig,
+    'tokenizer': TokenizerConfig,
+    'generative': generative.ConsistencyConfig,
+}
+PADDING_LITERALS = {128, 20_000}
+# Lines of cplanner_jax/configs/ where those numbers are something else.
+NOT_PADDING = {
+    ('suite', "'train': 20_000, 'validation': 2_000, 'test': 2_000})"),
+    ('planner', 'config.encoder.update(num_layers=2, width=64, num_heads=4, '
+     'ffn_width=128)'),
+}
+
+
+def _default(owner, name):
+  field = {f.name: f for f in dataclasses.fields(owner)}[name]
+  return field.default
+
+
+def _attribute_path(node):
+  """`config.a.b` -> ['a', 'b'] (None for anything else)."""
+  path = []
+  while isinstance(node, ast.Attribute):
+    path.append(node.attr)
+    node = node.value
+  return path[::-1] if isinstance(node, ast.Name) else None
+
+
+def _retyped_defaults(path: pathlib.Path):
+  """Assignments in `path` of a literal equal to its owner's default."""
+  found = []
+  for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    if not isinstance(node, ast.Assign) or not isinstance(
+        node.value, ast.Constant) or node.value.value is None:
+      continue
+    for target in node.targets:
+      fields = _attribute_path(target)
+      if not fields:
+        continue
+      if len(fields) == 1:
+        owner = MODULE_OWNERS.get(path.stem)
+      else:
+        owner = SECTION_OWNERS.get(fields[-2])
+      names = {f.name for f in dataclasses.fields(owner)} if owner else ()
+      if fields[-1] in names and node.value.value == _default(
+          owner, fields[-1]):
+        found.append(f'{path.name}:{node.lineno}: {".".join(fields)} = '
+                     f'{node.value.value!r} re-types '
+                     f'{owner.__name__}.{fields[-1]}')
+  return found
+
+
+def test_the_scan_finds_a_retyped_default(tmp_path):
+  # The check of the next test, on a file that copies two defaults.
+  copy = tmp_path / 'training.py'
+  copy.write_text('def get_config():\n'
+                  '  config.data.max_num_objects = 128\n'
+                  '  config.sim.num_steps = 80\n'
+                  '  config.sim.agents = "log"\n')  # a variant: no copy
+  assert [line.split(':')[1] for line in _retyped_defaults(copy)] == [
+      '2', '3']
+
+
+@pytest.mark.parametrize('path', CONFIG_SOURCES, ids=lambda p: p.stem)
+def test_no_config_module_retypes_a_dataclass_default(path):
+  assert _retyped_defaults(path) == []
+
+
+@pytest.mark.parametrize('path', CONFIG_SOURCES, ids=lambda p: p.stem)
+def test_no_config_module_writes_the_womd_padding(path):
+  numbers = []
+  for token in tokenize_module.generate_tokens(
+      io.StringIO(path.read_text()).readline):
+    if token.type == tokenize_module.NUMBER and (
+        int(float(token.string.replace('_', ''))) in PADDING_LITERALS
+        and (path.stem, token.line.strip()) not in NOT_PADDING):
+      numbers.append(f'{path.name}:{token.start[0]}: {token.line.strip()}')
+  assert numbers == [], 'the padding is datatypes.PaddingConfig\'s'
+
+
+def _padding_fields(section):
+  padding = dataclasses.asdict(datatypes.PaddingConfig())
+  return {k: section[k] for k in padding if k in section}, padding
+
+
+@pytest.mark.parametrize('kind', methods.KINDS)
+@pytest.mark.parametrize('size', planner_config.SIZES)
+def test_built_configs_hold_the_owners_defaults(kind, size):
+  config = training.get_config(kind, size)
+  used, padding = _padding_fields(config.data)
+  assert used and used == {k: padding[k] for k in used}
+  assert config.tokenizer.to_dict() == dataclasses.asdict(TokenizerConfig())
+  assert config.generative.to_dict() == generative.to_dict(
+      generative.GenerativeConfig())
+  protocol = dataclasses.asdict(sim_config.PROTOCOL)
+  del protocol['idm']  # not a field of the command line's config
+  assert config.validation.sim.to_dict() == protocol
+  assert config.policy.steps == methods.get(kind).default_steps
+
+
+def test_evaluation_suite_and_tokenizer_configs_hold_the_owners_defaults():
+  evaluation = evaluate_config.get_config()
+  protocol = dataclasses.asdict(sim_config.PROTOCOL)
+  del protocol['idm']
+  assert evaluation.sim.to_dict() == protocol
+  used, padding = _padding_fields(evaluation.data)
+  assert used and used == {k: padding[k] for k in used}
+  used, padding = _padding_fields(suite_config.get_config())
+  assert set(used) == {'max_num_objects', 'max_num_roadgraph_points',
+                       'num_traffic_lights'}
+  assert used == {k: padding[k] for k in used}
+  for layout in ('default', 'latentdriver'):
+    assert tokenizer_config.get_config(layout).to_dict() == (
+        dataclasses.asdict(TokenizerConfig.for_layout(layout)))
+
+
+def test_below_configs_nothing_reads_a_config_module():
+  # Importing the layers under `configs` loads none of its modules (so no
+  # `get_config()` runs at import: the dataclasses own the defaults).
+  code = ('import sys\n'
+          'import cplanner_jax.data, cplanner_jax.sim, cplanner_jax.tokenize'
+          ', cplanner_jax.generative\n'
+          'print(sorted(m for m in sys.modules\n'
+          '             if m.startswith("cplanner_jax.configs")))\n')
+  out = subprocess.run([sys.executable, '-c', code], check=True,
+                       capture_output=True, text=True, cwd=ROOT)
+  assert out.stdout.strip() == '[]'
+
+
+@pytest.mark.parametrize('config', [
+    sim_config.PROTOCOL,
+    sim_config.SimConfig(environment='waymax', agents='log',
+                         invalidate_on_end=True, allow_new_objects=False,
+                         num_steps=40,
+                         idm=sim_config.IDMConfig(desired_vel=20.0)),
+], ids=['protocol', 'edited'])
+def test_sim_config_round_trips(config):
+  built = config_files.config_dict_from(config)
+  assert sim_config.sim_config_from(built) == config
+
+
+@pytest.mark.parametrize('config', [
+    TokenizerConfig(), TokenizerConfig.for_layout('latentdriver'),
+    TokenizerConfig(num_neighbours=63, rdp_epsilon=1.0)],
+    ids=['default', 'latentdriver', 'edited'])
+def test_tokenizer_config_round_trips(config):
+  assert TokenizerConfig.from_config(
+      config_files.config_dict_from(config)) == config
+
+
+def test_generative_config_round_trips():
+  assert generative.from_config(generative_config.get_config()) == (
+      generative.GenerativeConfig())
+  edited = generative.GenerativeConfig(
+      consistency=generative.ConsistencyConfig(
+          loss='ict', ict=generative.ICTConfig(total_steps=1000),
+          schedule=generative.KarrasSchedule(eps=0.001)),
+      dpm_solver=generative.DPMSolverConfig(grid='karras', num_steps=4))
+  config = ml_collections.ConfigDict(generative.to_dict(edited))
+  assert generative.from_config(config) == edited
+
+
+@pytest.mark.parametrize('config', [
+    datatypes.PaddingConfig(),
+    datatypes.PaddingConfig(max_num_objects=8, max_num_roadgraph_points=500,
+                            roadgraph_keep_radius=40.0)],
+    ids=['womd', 'small'])
+def test_padding_round_trips(config):
+  built = config_files.config_dict_from(config)
+  assert datatypes.PaddingConfig.from_section(built) == config
+  # A section holding padding among other fields (the configs' `data`).
+  built.path = 'x.tfrecord'
+  assert datatypes.PaddingConfig.from_section(built) == config
+
+
+def test_config_dict_from_keeps_the_types():
+  built = config_files.config_dict_from(sim_config.PROTOCOL, omit=('idm',))
+  assert 'idm' not in built
+  # A None field is a placeholder of its type: an override must be a bool.
+  assert built.invalidate_on_end is None
+  built.invalidate_on_end = True
+  with pytest.raises(TypeError):
+    built.allow_new_objects = 'yes'
+  ict = config_files.config_dict_from(generative.ICTConfig())
+  ict.total_steps = 5
+  with pytest.raises(TypeError):
+    ict.total_steps = 'many'
+  with pytest.raises(TypeError, match='dataclass instance'):
+    config_files.config_dict_from(sim_config.SimConfig)
