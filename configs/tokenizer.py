@@ -4,10 +4,11 @@
         --out docs/tokens_real_scenario.png [--layout latentdriver]
     python benchmarks/tokenize_throughput.py
 
-The numbers live in the package, `cplanner_jax/configs/tokenizer.py`, the
-defaults of `cplanner_jax.tokenize.TokenizerConfig`; this file re-exports
-them: `get_config()` is the default layout, `get_config('latentdriver')` the
-LatentDriver harness' layout.
+The numbers are the field defaults of `cplanner_jax.tokenize.TokenizerConfig`
+(their one owner); the package's `cplanner_jax/configs/tokenizer.py` builds
+this ConfigDict from it and this file re-exports it: `get_config()` is the
+default layout, `get_config('latentdriver')` the LatentDriver harness'
+layout.
 """
 
 from cplanner_jax.configs.tokenizer import get_config

@@ -22,6 +22,7 @@ import ml_collections
 
 from cplanner_jax.configs import evaluate as evaluate_config
 from cplanner_jax.configs import generative as generative_config
+from cplanner_jax.configs import methods
 from cplanner_jax.configs import planner as planner_config
 from cplanner_jax.configs import suite as suite_config
 from cplanner_jax.configs import reproduce as reproduce_config
@@ -193,7 +194,8 @@ def get_config(kind: str = 'consistency',
   config.validation.seed = 0
   # How the planner is sampled in closed loop (planning.PolicyConfig).
   config.policy = ml_collections.ConfigDict()
-  config.policy.steps = 1 if kind != 'diffusion' else 10
+  # The method's default sampler steps (the registry's).
+  config.policy.steps = methods.get(kind, 'config.planner.kind').default_steps
   config.policy.num_candidates = 1
 
   config.progress_bar = True

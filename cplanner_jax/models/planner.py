@@ -29,7 +29,6 @@ import jax.numpy as jnp
 from flax import struct
 
 from cplanner_jax.configs import methods
-from cplanner_jax.configs import planner as planner_config
 from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.models.baselines import MLPHead, PlanTHead
 from cplanner_jax.models.decoder import DiTDecoder
@@ -192,12 +191,11 @@ def encode_group_size(encoder: SceneEncoder, num_slots: int) -> int:
   return max(1, ENCODE_GROUP_BYTES // per_observation)
 
 
-def make_planner(config: Any = None,
+def make_planner(config: Any,
                  tokenizer: TokenizerConfig = TokenizerConfig()) -> Planner:
-  """The `Planner` of a planner config (`cplanner_jax/configs/planner.py`;
-  None: the 'paper' size) for observations of `tokenizer`'s layout."""
-  if config is None:
-    config = planner_config.get_config()
+  """The `Planner` of a planner config (`cplanner_jax/configs/planner.py`'s
+  `get_config(size)`, given by the entry point) for observations of
+  `tokenizer`'s layout."""
   kind = config.kind
   if kind not in KINDS:
     raise ValueError(f'planner.kind must be one of {KINDS}, got {kind!r}')

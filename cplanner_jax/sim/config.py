@@ -1,8 +1,10 @@
 """Frozen configuration of the simulator (`docs/WAYMAX.md`).
 
 These dataclasses are hashable, so a `SimConfig` is a static argument of
-every jitted env function. The evaluator's ml_collections config
-(`configs/evaluate.py`, field `sim.*`) maps onto them with `sim_config_from`.
+every jitted env function, and they own the simulator's defaults: the
+evaluator's ml_collections config (`cplanner_jax/configs/evaluate.py`,
+section `sim`) is built from `PROTOCOL` and maps back onto them with
+`sim_config_from`.
 """
 
 from __future__ import annotations

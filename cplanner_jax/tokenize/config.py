@@ -151,3 +151,19 @@ class TokenizerConfig:
 
   def to_dict(self) -> Mapping[str, Any]:
     return dataclasses.asdict(self)
+
+
+def require(config: Any, where: str) -> TokenizerConfig:
+  """`config`, which the library takes as a `TokenizerConfig` only: an
+  entry point converts a ConfigDict once (`TokenizerConfig.from_config`),
+  so code below it never converts again.
+
+  Raises:
+    TypeError: `config` is anything else; the message names `where`.
+  """
+  if not isinstance(config, TokenizerConfig):
+    raise TypeError(f'{where}: expected a TokenizerConfig, got '
+                    f'{type(config).__name__} (convert a config once, at the '
+                    'entry point: TokenizerConfig.from_config)')
+  return config
+

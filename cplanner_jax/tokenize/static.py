@@ -50,6 +50,7 @@ from flax import struct
 
 from cplanner_jax.data import datatypes
 from cplanner_jax.tokenize import rdp as rdp_lib
+from cplanner_jax.tokenize import config as config_lib
 from cplanner_jax.tokenize.config import TokenizerConfig
 
 
@@ -279,20 +280,21 @@ def _nearest_to_path(road_xy: np.ndarray, path_xy: np.ndarray,
   return np.sort(np.argsort(distance2, kind='stable')[:size])
 
 
-def build_static(scenario: Any,
-                 config: Any = TokenizerConfig()) -> TokenizerStatic:
+def build_static(scenario: Any, config: TokenizerConfig = TokenizerConfig()
+                 ) -> TokenizerStatic:
   """Static tokenizer inputs of one unbatched scenario.
 
   Args:
     scenario: a `datatypes.Scenario` or `SimulatorState` (anything with
       `log_trajectory [N, T]`, `object_metadata [N]` and
       `roadgraph_points [R]`), NumPy or JAX leaves.
-    config: a `TokenizerConfig` or a mapping of its fields.
+    config: a `TokenizerConfig` (an entry point converts a ConfigDict once,
+      `TokenizerConfig.from_config`).
 
   Returns:
     A `TokenizerStatic` of NumPy arrays.
   """
-  config = TokenizerConfig.from_config(config)
+  config_lib.require(config, 'build_static')
   latentdriver = config.layout == 'latentdriver'
   scenario = jax.tree.map(np.asarray, scenario)
   xy, yaw, valid, width = _sdc_log(scenario)
@@ -322,8 +324,9 @@ def build_static(scenario: Any,
       num_route_segments=np.int32(len(route[1])), layout=config.layout)
 
 
-def build_static_batch(scenarios, config: Any = TokenizerConfig()
-                      ) -> TokenizerStatic:
+def build_static_batch(scenarios,
+                       config: TokenizerConfig = TokenizerConfig()
+                       ) -> TokenizerStatic:
   """`build_static` of each scenario, stacked to `[B, ...]`.
 
   Args:

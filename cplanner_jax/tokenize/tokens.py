@@ -23,6 +23,7 @@ from cplanner_jax.sim import geometry
 from cplanner_jax.sim.state import SimulatorState
 from cplanner_jax.tokenize import layouts
 from cplanner_jax.tokenize import route as route_lib
+from cplanner_jax.tokenize import config as config_lib
 from cplanner_jax.tokenize import static as static_lib
 from cplanner_jax.tokenize.config import TokenizerConfig
 from cplanner_jax.tokenize.layouts import LatentDriverType, TokenType
@@ -286,7 +287,7 @@ def _latentdriver_tokens(ego: _Boxes, objects: _Objects,
 
 
 def tokenize(state: SimulatorState, static: TokenizerStatic,
-             config: Any = TokenizerConfig()) -> Observation:
+             config: TokenizerConfig = TokenizerConfig()) -> Observation:
   """The observation of the SDC at `state.timestep`.
 
   Args:
@@ -294,12 +295,13 @@ def tokenize(state: SimulatorState, static: TokenizerStatic,
     static: `[...]` from `build_static` (same leading dims as `state`, or
       none for one scenario shared by the batch).
     config: `TokenizerConfig` (hashable; pass it as a static argument or
-      close over it under `jax.jit`) or a mapping of its fields.
+      close over it under `jax.jit`; an entry point converts a ConfigDict
+      once, `TokenizerConfig.from_config`).
 
   Returns:
     `Observation` with leading dims `...`.
   """
-  config = TokenizerConfig.from_config(config)
+  config_lib.require(config, 'tokenize')
   static_lib.check_static(static, config)
   batch = state.batch_shape
   static_batch = np.shape(static.num_road_segments)
@@ -328,7 +330,8 @@ def tokenize(state: SimulatorState, static: TokenizerStatic,
                      mask=mask, route=route, route_mask=route_mask)
 
 
-def raw_tokens(observation: Observation, config: Any = TokenizerConfig()
+def raw_tokens(observation: Observation,
+               config: TokenizerConfig = TokenizerConfig()
                ) -> tuple[jax.Array, jax.Array]:
   """Undoes the default layout's normalisation (for plots and debugging).
 
@@ -336,7 +339,7 @@ def raw_tokens(observation: Observation, config: Any = TokenizerConfig()
     `(tokens [..., 188, 6], route [..., P, 3])` in m, rad and m/s; the
     'latentdriver' layout's 6 feature columns (type dropped) as they are.
   """
-  config = TokenizerConfig.from_config(config)
+  config_lib.require(config, 'raw_tokens')
   if config.layout == 'latentdriver':
     return observation.tokens[..., 1:], observation.route
   if not config.normalize:
@@ -354,7 +357,8 @@ def raw_tokens(observation: Observation, config: Any = TokenizerConfig()
   return tokens, route
 
 
-def make_observation_fn(static: TokenizerStatic, config: Any = TokenizerConfig()
+def make_observation_fn(static: TokenizerStatic,
+                        config: TokenizerConfig = TokenizerConfig()
                         ) -> Callable[[SimulatorState], Observation]:
   """`observation_fn(state)` for `env.rollout`, with `static` closed over.
 
@@ -362,7 +366,7 @@ def make_observation_fn(static: TokenizerStatic, config: Any = TokenizerConfig()
   `static` is that scenario's slice), or pass a `[B, ...]` `static` with a
   `[B]` state: `tokenize` is batch-agnostic.
   """
-  config = TokenizerConfig.from_config(config)
+  config_lib.require(config, 'make_observation_fn')
 
   def observation_fn(state: SimulatorState) -> Observation:
     return tokenize(state, static, config)

@@ -37,6 +37,7 @@ from flax import struct
 
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import reader
+from cplanner_jax.tokenize import config as tokenize_config
 from cplanner_jax.tokenize import static as static_lib
 from cplanner_jax.tokenize.config import TokenizerConfig
 
@@ -189,7 +190,8 @@ class ScenarioDatasetBuilder(tfds.core.GeneratorBasedBuilder):
     if not sources:
       raise ValueError('ScenarioDatasetBuilder: no sources given')
     self._sources = {k: str(v) for k, v in sources.items()}
-    self._tokenizer = TokenizerConfig.from_config(tokenizer)
+    self._tokenizer = tokenize_config.require(tokenizer,
+                                              'ScenarioDatasetBuilder')
     self._padding = padding
     self._record_format = record_format
     key = dataset_key(self._sources, record_format, padding, self._tokenizer)

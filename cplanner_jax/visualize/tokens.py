@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import pathlib
-from typing import Any
 
 import jax
 import numpy as np
@@ -27,6 +26,7 @@ from cplanner_jax.tokenize import LatentDriverType
 from cplanner_jax.tokenize import TokenizerConfig
 from cplanner_jax.tokenize import TokenType
 from cplanner_jax.tokenize import build_static
+from cplanner_jax.tokenize import config as tokenize_config
 from cplanner_jax.tokenize import raw_tokens
 from cplanner_jax.tokenize import tokenize
 from cplanner_jax.visualize import scene
@@ -62,13 +62,14 @@ def log_replay_state(scenario: datatypes.Scenario,
                        timestep=jax.numpy.asarray(timestep, jax.numpy.int32))
 
 
-def plot_tokens(state: SimulatorState, static, config: Any = TokenizerConfig(),
+def plot_tokens(state: SimulatorState, static,
+                config: TokenizerConfig = TokenizerConfig(),
                 ax=None, title: str | None = None):
   """Draws one unbatched state's tokens; returns the matplotlib axes."""
   import matplotlib.pyplot as plt
   from matplotlib.patches import Polygon, Rectangle
 
-  config = TokenizerConfig.from_config(config)
+  tokenize_config.require(config, 'plot_tokens')  # before jit hashes it
   obs = jax.tree.map(np.asarray, _jit_tokenize(state, static, config=config))
   tokens, route = map(np.asarray, raw_tokens(obs, config))
   types = obs.types
