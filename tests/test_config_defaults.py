@@ -237,3 +237,17 @@ def test_config_dict_from_keeps_the_types():
     ict.total_steps = 'many'
   with pytest.raises(TypeError, match='dataclass instance'):
     config_files.config_dict_from(sim_config.SimConfig)
+
+
+def test_library_code_takes_the_tokenizer_dataclass_only():
+  # A ConfigDict is converted once, at the entry point; below it a mapping
+  # is a mistake, named, not converted again.
+  from cplanner_jax import tokenize  # pylint: disable=g-import-not-at-top
+  config = tokenizer_config.get_config()
+  with pytest.raises(TypeError, match='build_static: expected a '
+                     'TokenizerConfig, got ConfigDict'):
+    tokenize.build_static(None, config)
+  with pytest.raises(TypeError, match='raw_tokens: expected a '
+                     'TokenizerConfig, got dict'):
+    tokenize.raw_tokens(None, config.to_dict())
+  assert tokenize.TokenizerConfig.from_config(config) == TokenizerConfig()
