@@ -5,7 +5,7 @@
 `train(config, workdir)`:
   1. generates the embedded suite's training and validation splits if the
      config reads them from their default location and they are not there
-     yet (`ensure_data`), builds the TFDS training dataset from
+     yet (`first_run.ensure_data`), builds the TFDS training dataset from
      `config.data.train_path` if it is not on disk yet (process 0; the
      others wait), fits the action standardisation on it
      (`action_statistics`, cached beside it; written into the workdir's
@@ -46,16 +46,14 @@ from jax.experimental import multihost_utils
 
 from cplanner_jax import sharding
 from cplanner_jax import tokenize
-from cplanner_jax.configs import training as training_config
 from cplanner_jax.data import datatypes
-from cplanner_jax.data import reader
 from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.models import example_observation, make_planner
 from cplanner_jax.planning import policy as policy_lib
 from cplanner_jax.planning import checkpoint as ckpt
-from cplanner_jax.scenarios import generate as generate_lib
 from cplanner_jax.train import action_statistics
 from cplanner_jax.train import dataset as dataset_lib
+from cplanner_jax.train import first_run
 from cplanner_jax.train import loader as loader_lib
 from cplanner_jax.train import losses
 from cplanner_jax.train import samples as samples_lib
@@ -483,80 +481,6 @@ def prepare_dataset(config: ml_collections.ConfigDict
   return builder
 
 
-def ensure_data(config: ml_collections.ConfigDict) -> None:
-  """Makes a fresh clone train: a `data.train_path` or `validation.path`
-  inside the embedded suite's directory (`configs.training.suite_split_path`)
-  that matches no file is generated there first (process 0; the others
-  wait), `data.suite` giving its size and seed.
-
-  Raises:
-    FileNotFoundError: another path that matches no file, naming its config
-      field and the command that generates a split for it.
-  """
-  suite = config.data.suite
-  fields = [('config.data.train_path', 'train', config.data.train_path,
-             'train_scenarios', 'seed')]
-  if config.validation.num_scenarios:
-    fields.append(('config.validation.path', 'validation',
-                   config.validation.path, 'validation_scenarios',
-                   'validation_seed'))
-  missing = []
-  for field, split, path, size_field, seed_field in fields:
-    num_scenarios, seed = int(suite[size_field]), int(suite[seed_field])
-    try:
-      reader.expand_spec(path)
-      continue
-    except FileNotFoundError as error:
-      out = _suite_split_dir(path, split)
-      if out is None:
-        raise FileNotFoundError(
-            f'{field}={path!r}: {error}. Generate a {split} split of the '
-            'embedded suite with\n  ' + _generate_command(
-                split, path, num_scenarios, seed) +
-            f'\nor point {field} at existing records (a file, glob or '
-            'path@N of generated or real WOMD shards).') from None
-    missing.append((field, split, path, out, size_field, seed_field,
-                    num_scenarios, seed))
-  for (field, split, path, out, size_field, seed_field, num_scenarios,
-       seed) in missing:
-    if _is_main():
-      print(f'train: {field}={path!r} (in the embedded suite\'s directory) '
-            'matches no file: generating that split there '
-            f'(config.data.suite.{size_field}={num_scenarios}, '
-            f'config.data.suite.{seed_field}={seed})')
-      generate_lib.ensure_split(split, num_scenarios, seed, out,
-                                workers=int(suite.workers))
-  if missing and jax.process_count() > 1:
-    multihost_utils.sync_global_devices('cplanner_suite_generated')
-
-
-def _suite_split_dir(path: str, split: str) -> pathlib.Path | None:
-  """The directory `path` names if it reads generated `split` shards
-  directly inside the suite's directory (SUITE_DIR/NAME/split.tfrecord*),
-  else None."""
-  path = pathlib.Path(path)
-  suite_dir = pathlib.Path(training_config.SUITE_DIR).absolute()
-  if (path.name == f'{split}.tfrecord*' and
-      path.absolute().parent.parent == suite_dir):
-    return path.parent
-  return None
-
-
-def _generate_command(split: str, path: str, num_scenarios: int,
-                      seed: int) -> str:
-  """`python -m cplanner_jax.scenarios.generate ...` writing shards that `path`
-  matches when it names them as the generator does (DIR/split.tfrecord*),
-  else into DIR for the user to point the field at."""
-  directory = pathlib.Path(path).parent
-  names_shards = pathlib.Path(path).name == f'{split}.tfrecord*'
-  out = str(directory) if names_shards else 'DIR'
-  command = (f'python -m cplanner_jax.scenarios.generate --split {split} '
-             f'--num-scenarios {num_scenarios} --seed {seed} --out {out}')
-  if not names_shards:
-    command += f"  (then set it to 'DIR/{split}.tfrecord*')"
-  return command
-
-
 def check_resumed_encoding(workdir: pathlib.Path,
                            config: ml_collections.ConfigDict) -> None:
   """Raises ValueError, naming the fields, if `workdir` holds checkpoints
@@ -586,7 +510,7 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
       does not read back.
   """
   check_config(config)
-  ensure_data(config)
+  first_run.ensure_data(config)
   builder = prepare_dataset(config)
   if not distills(config):  # a student takes its teacher's encoding
     config = action_statistics.fit_config(config, builder)
