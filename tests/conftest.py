@@ -5,10 +5,10 @@ import pathlib
 
 import pytest
 
-from tests import xla_flags
+from tests import xla_helpers
 
-# Before any test module imports jax (see tests/xla_flags.py).
-xla_flags.compile_fast()
+# Before any test module imports jax (see tests/xla_helpers.py).
+xla_helpers.compile_fast()
 
 WOMD_DIR = pathlib.Path(__file__).resolve().parents[1].parent / 'shared' / 'data' / 'womd'
 WOMD_EXAMPLE = WOMD_DIR / 'motion_data_one_example.tfrecord'

@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from tests import xla_flags
+from tests import xla_helpers
 
 _PATH = (pathlib.Path(__file__).resolve().parents[2] / 'benchmarks' /
          'consistency_toy.py')
@@ -24,7 +24,7 @@ SEED = 0  # with the toy's default ToyConfig: 1500 steps, teacher 1000
 @pytest.fixture(scope='module')
 def rows():
   """The toy's rows, run in a subprocess with XLA's optimisations on
-  (tests/xla_flags.py): its 1,500-step loops run far more than compile."""
+  (tests/xla_helpers.py): its 1,500-step loops run far more than compile."""
   # Registered before it runs: dataclasses look their module up.
   code = (f'import importlib.util, json, sys\n'
           f'spec = importlib.util.spec_from_file_location("consistency_toy", '
@@ -36,7 +36,7 @@ def rows():
           f'print(json.dumps(rows, default=float))\n')
   out = subprocess.run([sys.executable, '-c', code], check=True,
                        capture_output=True, text=True,
-                       env=xla_flags.optimised_env())
+                       env=xla_helpers.optimised_env())
   return {row['loss']: row for row in json.loads(out.stdout.splitlines()[-1])}
 
 

@@ -7,7 +7,7 @@ depend on the batch shape). 'diffusion' shares the 'consistency' parameters:
 the two kinds are the same network (`test_param_counts.py` checks that
 their parameter trees agree).
 
-Imported by name (`import models_testlib`): pytest puts this folder on
+Imported by name (`import models_helpers`): pytest puts this folder on
 `sys.path` (the test folders have no `__init__.py`, see tests/tokenize).
 """
 

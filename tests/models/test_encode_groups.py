@@ -8,7 +8,7 @@ import jax
 import numpy as np
 import pytest
 
-import models_testlib
+import models_helpers
 from cplanner_jax.models import Planner
 from cplanner_jax.models import planner as planner_lib
 from cplanner_jax.planning import PolicyConfig, checkpoint, make_policy
@@ -28,15 +28,15 @@ def _encodings(planner, params, observation):
 
 @pytest.mark.parametrize('batch_shape', [(1,), (4,), (7,), (3, 3)])
 def test_grouped_encoding_equals_the_whole_batch(monkeypatch, batch_shape):
-  planner = models_testlib.tiny('consistency')[0]
-  params = models_testlib.perturb(models_testlib.params('consistency'), 1)
+  planner = models_helpers.tiny('consistency')[0]
+  params = models_helpers.perturb(models_helpers.params('consistency'), 1)
   # Groups of 2 observations: batches 4, 7 and 3 x 3 are encoded in
   # several groups (7 and 9 with a remainder).
   per_observation = planner_lib.ENCODE_GROUP_BYTES // (
       planner_lib.encode_group_size(planner.encoder, 188))
   monkeypatch.setattr(planner_lib, 'ENCODE_GROUP_BYTES', 2 * per_observation)
   assert planner_lib.encode_group_size(planner.encoder, 188) == 2
-  observation = models_testlib.random_observation(3, batch_shape)
+  observation = models_helpers.random_observation(3, batch_shape)
   grouped, whole = _encodings(planner, params, observation)
   for name in ('tokens', 'mask', 'cls', 'route_feature'):
     got, want = getattr(grouped, name), getattr(whole, name)
@@ -52,7 +52,7 @@ def test_the_demo_planner_acts_as_without_groups(monkeypatch):
   policy = jax.jit(make_policy(planner, checkpoint.generative_config(config),
                                PolicyConfig(steps=1)))
   batch = 2 * planner_lib.encode_group_size(planner.encoder, 188) + 3
-  observation = models_testlib.random_observation(5, (batch,))
+  observation = models_helpers.random_observation(5, (batch,))
   rng = jax.random.key(0)
   grouped = policy(params, observation, rng).data
   monkeypatch.setattr(planner_lib, 'ENCODE_GROUP_BYTES', 2 ** 40)

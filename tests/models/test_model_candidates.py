@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import models_testlib as lib
+import models_helpers as lib
 from cplanner_jax.models import Planner
 
 WIDTH = 32

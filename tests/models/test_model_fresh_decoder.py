@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import models_testlib as lib
+import models_helpers as lib
 from cplanner_jax import generative
 from cplanner_jax.planning import policy as policy_lib
 

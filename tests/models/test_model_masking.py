@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import models_testlib as lib
+import models_helpers as lib
 from cplanner_jax.configs.methods import KINDS
 from cplanner_jax.tokenize.layouts import TokenType
 

@@ -4,7 +4,7 @@ with an extra leading dim."""
 import jax.numpy as jnp
 import pytest
 
-import models_testlib as lib
+import models_helpers as lib
 from cplanner_jax.configs.methods import KINDS
 
 WIDTH = 32  # the tiny encoder and decoder width

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import models_testlib as lib
+import models_helpers as lib
 from cplanner_jax.models import Planner, make_planner
 from cplanner_jax.models import token_budget
 from cplanner_jax.tokenize import tokens as tokens_lib

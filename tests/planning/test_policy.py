@@ -21,7 +21,7 @@ import pytest
 _TESTS = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(_TESTS / 'sim'))
 sys.path.insert(0, str(_TESTS / 'models'))
-import models_testlib as lib  # noqa: E402  pylint: disable=g-import-not-at-top
+import models_helpers as lib  # noqa: E402  pylint: disable=g-import-not-at-top
 import sim_helpers  # noqa: E402  pylint: disable=g-import-not-at-top
 from cplanner_jax import generative  # noqa: E402
 from cplanner_jax import planning  # noqa: E402

@@ -6,7 +6,7 @@ import pytest
 
 from cplanner_jax.data import reader
 from cplanner_jax.scenarios import generate
-from tests import xla_flags
+from tests import xla_helpers
 
 # The quality tests' suite size (the issue asks for >= 1,000); override with
 # CPLANNER_SUITE_TEST_N for quick local runs.
@@ -23,7 +23,7 @@ def generated_suite(tmp_path_factory, suite_config):
   """`(manifest, spec)` of a validation split written by the real pipeline
   (2 workers, 4 shards) into a session tmp dir."""
   out = tmp_path_factory.mktemp('suite')
-  with xla_flags.optimised():
+  with xla_helpers.optimised():
     manifest = generate.write_split('validation', SUITE_SIZE, 0, out,
                                     shards=4, workers=2, config=suite_config)
   return manifest, f'{out}/validation.tfrecord@4'

@@ -11,8 +11,8 @@ import pytest
 from cplanner_jax.data import datatypes, reader
 from cplanner_jax.scenarios import families, statistics, validate
 
-from tests import xla_flags
-from tests.scenarios import quality_workers
+from tests import xla_helpers
+from tests.scenarios import quality_helpers
 
 from .conftest import SUITE_SIZE
 
@@ -22,12 +22,12 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope='module')
 def verdicts(generated_suite, generated_scenarios):
   """Each scenario's verdict, scored from disk a shard per worker process,
-  with XLA's optimisations on (tests/xla_flags.py): the scoring runs a
+  with XLA's optimisations on (tests/xla_helpers.py): the scoring runs a
   thousand times."""
   paths = reader.expand_spec(generated_suite[1])
-  with xla_flags.optimised(), futures.ProcessPoolExecutor(
+  with xla_helpers.optimised(), futures.ProcessPoolExecutor(
       2, mp_context=multiprocessing.get_context('spawn')) as pool:
-    out = [v for shard in pool.map(quality_workers.score_shard, paths)
+    out = [v for shard in pool.map(quality_helpers.score_shard, paths)
            for v in shard]
   assert len(out) == len(generated_scenarios)
   return out

@@ -10,13 +10,13 @@ from cplanner_jax.tokenize import build_static
 from cplanner_jax.tokenize import slots
 from cplanner_jax.tokenize import rdp as rdp_lib
 from cplanner_jax.tokenize import static as static_lib
-from tokenize_testlib import LATENTDRIVER
-from tokenize_testlib import RAW
-from tokenize_testlib import line
-from tokenize_testlib import make_scenario
-from tokenize_testlib import rectangle_rows
-from tokenize_testlib import observe
-from tokenize_testlib import read_first_scenario
+from tokenize_helpers import LATENTDRIVER
+from tokenize_helpers import RAW
+from tokenize_helpers import line
+from tokenize_helpers import make_scenario
+from tokenize_helpers import rectangle_rows
+from tokenize_helpers import observe
+from tokenize_helpers import read_first_scenario
 
 EDGE = MapType.ROAD_EDGE_BOUNDARY
 SDC = dict(x=0.0, y=0.0, yaw=0.0, is_sdc=True, width=2.2)

@@ -125,7 +125,7 @@ def test_bad_input():
 
 @pytest.mark.womd
 def test_matches_shapely_on_real_road_edges(womd_example_path):
-  from tokenize_testlib import read_first_scenario
+  from tokenize_helpers import read_first_scenario
   from cplanner_jax.tokenize import static as static_lib
   scenario = read_first_scenario(womd_example_path)
   polylines = static_lib._road_polylines(scenario.roadgraph_points,

@@ -15,7 +15,7 @@ from cplanner_jax.tokenize import build_static
 from cplanner_jax.tokenize import raw_tokens
 from cplanner_jax.tokenize import slots
 from cplanner_jax.tokenize import tokenize
-from tokenize_testlib import read_first_scenario
+from tokenize_helpers import read_first_scenario
 
 pytestmark = pytest.mark.womd
 

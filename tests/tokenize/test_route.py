@@ -4,8 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tokenize_testlib import make_scenario
-from tokenize_testlib import observe
+from tokenize_helpers import make_scenario
+from tokenize_helpers import observe
 
 T = np.arange(91)
 

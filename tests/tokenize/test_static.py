@@ -8,11 +8,11 @@ import pytest
 from cplanner_jax.data.datatypes import MapType
 from cplanner_jax.tokenize import build_static
 from cplanner_jax.tokenize import build_static_batch
-from tokenize_testlib import LATENTDRIVER
-from tokenize_testlib import RAW
-from tokenize_testlib import line
-from tokenize_testlib import make_scenario
-from tokenize_testlib import rectangle_rows
+from tokenize_helpers import LATENTDRIVER
+from tokenize_helpers import RAW
+from tokenize_helpers import line
+from tokenize_helpers import make_scenario
+from tokenize_helpers import rectangle_rows
 
 EDGE = MapType.ROAD_EDGE_BOUNDARY
 MEDIAN = MapType.ROAD_EDGE_MEDIAN

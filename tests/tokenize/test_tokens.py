@@ -19,12 +19,12 @@ from cplanner_jax.tokenize import make_observation_fn
 from cplanner_jax.tokenize import raw_tokens
 from cplanner_jax.tokenize import slots
 from cplanner_jax.tokenize import tokenize
-from tokenize_testlib import LATENTDRIVER
-from tokenize_testlib import RAW
-from tokenize_testlib import jit_tokenize
-from tokenize_testlib import line
-from tokenize_testlib import make_scenario
-from tokenize_testlib import observe
+from tokenize_helpers import LATENTDRIVER
+from tokenize_helpers import RAW
+from tokenize_helpers import jit_tokenize
+from tokenize_helpers import line
+from tokenize_helpers import make_scenario
+from tokenize_helpers import observe
 
 EDGE = MapType.ROAD_EDGE_BOUNDARY
 SLOTS = slots(RAW)

@@ -1,6 +1,6 @@
 """Hand-built scenarios and shared jitted functions for the tokenizer tests.
 
-Imported by name (`import tokenize_testlib`): pytest puts this folder on
+Imported by name (`import tokenize_helpers`): pytest puts this folder on
 `sys.path`. The folder has no `__init__.py` on purpose: as a package named
 `tokenize` it would shadow the standard library module.
 """

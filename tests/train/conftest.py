@@ -5,7 +5,7 @@ the trainer subprocesses share the run's persistent compilation cache
 import pytest
 
 from cplanner_jax.scenarios import generate
-from tests.train import train_testlib
+from tests.train import train_helpers
 
 
 @pytest.fixture(scope='session')
@@ -13,7 +13,7 @@ def train_split(tmp_path_factory, compile_cache):
   """Reader spec of a generated training split of `NUM_SCENARIOS`."""
   del compile_cache
   out = tmp_path_factory.mktemp('train_split')
-  generate.write_split('train', train_testlib.NUM_SCENARIOS, 0, out,
+  generate.write_split('train', train_helpers.NUM_SCENARIOS, 0, out,
                        workers=2)
   return f'{out}/train.tfrecord*'
 
@@ -22,10 +22,10 @@ def train_split(tmp_path_factory, compile_cache):
 def train_config(train_split, tmp_path_factory):
   """A tiny consistency planner's config over `train_split`, its TFDS
   dataset in a session dir (built once, reused by every test)."""
-  return train_testlib.tiny_config(
+  return train_helpers.tiny_config(
       train_split, str(tmp_path_factory.getbasetemp() / 'tfds'))
 
 
 @pytest.fixture
 def subprocess_env(compile_cache):
-  return train_testlib.subprocess_env(compile_cache)
+  return train_helpers.subprocess_env(compile_cache)

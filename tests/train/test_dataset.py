@@ -20,7 +20,7 @@ from cplanner_jax.train import dataset as dataset_lib
 from cplanner_jax.train import loader as loader_lib
 from cplanner_jax.train import samples as samples_lib
 from cplanner_jax.train import trainer
-from tests.train import train_testlib
+from tests.train import train_helpers
 
 
 def _builder(config):
@@ -31,7 +31,7 @@ def test_builder_round_trips_a_generated_shard(train_config):
   builder = _builder(train_config)
   source = builder.as_data_source('train')
   scenarios = list(reader.read_scenarios(train_config.data.train_path))
-  assert len(source) == len(scenarios) == train_testlib.NUM_SCENARIOS
+  assert len(source) == len(scenarios) == train_helpers.NUM_SCENARIOS
   tokenizer = tokenize.TokenizerConfig.from_config(train_config.tokenizer)
   for index in (0, len(scenarios) - 1):
     stored = dataset_lib.from_features(source[index], builder.template)

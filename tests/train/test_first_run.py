@@ -8,14 +8,15 @@ from cplanner_jax.configs import training
 from cplanner_jax.data import reader
 from cplanner_jax.planning import checkpoint
 from cplanner_jax.scenarios import generate
+from cplanner_jax.train import first_run
 from cplanner_jax.train import trainer
-from tests.train import train_testlib
+from tests.train import train_helpers
 
 
 def _fresh_clone_config():
   """The tiny config reading the suite's default locations, which a fresh
   clone does not have, with a tiny `data.suite` to generate there."""
-  config = train_testlib.tiny_config(training.suite_split_path('train'),
+  config = train_helpers.tiny_config(training.suite_split_path('train'),
                                      'data_cache/tfds')
   config.validation.path = training.SELECTION_PATH
   config.data.suite.train_scenarios = 4
@@ -33,7 +34,7 @@ def test_the_default_locations_are_generated_when_empty(tmp_path,
                                                         monkeypatch, capsys):
   monkeypatch.chdir(tmp_path)
   config = _fresh_clone_config()
-  trainer.ensure_data(config)
+  first_run.ensure_data(config)
   out = capsys.readouterr().out
   assert ("train: config.data.train_path='data_cache/suite/train/train."
           "tfrecord*' (in the embedded suite's directory) matches no "
@@ -52,7 +53,7 @@ def test_the_default_locations_are_generated_when_empty(tmp_path,
     assert len(scenarios) == size
   # Present data is read as it is, never regenerated.
   stamps = reader.spec_stamps(training.suite_split_path('train'))
-  trainer.ensure_data(config)
+  first_run.ensure_data(config)
   assert 'generating' not in capsys.readouterr().out
   assert reader.spec_stamps(training.suite_split_path('train')) == stamps
 
@@ -61,7 +62,7 @@ def test_another_missing_path_names_the_field_and_the_command(tmp_path):
   config = _fresh_clone_config()
   config.data.train_path = str(tmp_path / 'mine' / 'train.tfrecord*')
   with pytest.raises(FileNotFoundError) as error:
-    trainer.ensure_data(config)
+    first_run.ensure_data(config)
   message = str(error.value)
   assert message.startswith(f"config.data.train_path='{tmp_path}/mine/")
   assert ('python -m cplanner_jax.scenarios.generate --split train '
@@ -71,7 +72,7 @@ def test_another_missing_path_names_the_field_and_the_command(tmp_path):
   config.data.train_path = training.suite_split_path('train')
   config.validation.path = str(tmp_path / 'val@3')
   with pytest.raises(FileNotFoundError) as error:
-    trainer.ensure_data(config)
+    first_run.ensure_data(config)
   message = str(error.value)
   assert message.startswith(f"config.validation.path='{tmp_path}/val@3': ")
   assert '3 of 3 shards missing' in message

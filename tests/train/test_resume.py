@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tests import distributed_helpers
-from tests.train import train_testlib
+from tests.train import train_helpers
 
 
 # One uninterrupted single-device run serves as the reference of both the
@@ -34,10 +34,10 @@ def _reference_config(config):
 @pytest.fixture(scope='module')
 def reference_run(train_split, tmp_path_factory, compile_cache):
   """(params, result) of `_reference_config`, run in a subprocess."""
-  config = _reference_config(train_testlib.tiny_config(
+  config = _reference_config(train_helpers.tiny_config(
       train_split, str(tmp_path_factory.getbasetemp() / 'tfds')))
-  env = train_testlib.subprocess_env(compile_cache)
-  return train_testlib.run(config, tmp_path_factory.mktemp('reference'), env)
+  env = train_helpers.subprocess_env(compile_cache)
+  return train_helpers.run(config, tmp_path_factory.mktemp('reference'), env)
 
 
 @pytest.mark.slow
@@ -46,7 +46,7 @@ def test_kill_and_resume_is_bit_identical(train_config, tmp_path,
   train_config = _reference_config(train_config)
   whole, whole_result = reference_run
   workdir = tmp_path / 'killed'
-  process = subprocess.Popen(train_testlib.run_command(train_config, workdir),
+  process = subprocess.Popen(train_helpers.run_command(train_config, workdir),
                              env=subprocess_env, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)
   first = workdir / 'checkpoints' / '1' / 'commit_success.txt'
@@ -59,7 +59,7 @@ def test_kill_and_resume_is_bit_identical(train_config, tmp_path,
   kept = sorted(int(p.name) for p in (workdir / 'checkpoints').iterdir()
                 if p.name.isdigit())
   assert kept and kept[-1] < REFERENCE_STEPS, kept  # killed mid-run
-  resumed, resumed_result = train_testlib.run(train_config, workdir,
+  resumed, resumed_result = train_helpers.run(train_config, workdir,
                                               subprocess_env)
   assert resumed_result['loss'] == whole_result['loss']
   assert resumed.keys() == whole.keys()
@@ -76,7 +76,7 @@ def test_four_devices_give_the_loss_and_params_of_one(train_config, tmp_path,
   env['XLA_FLAGS'] = (env.get('XLA_FLAGS', '') +
                       ' --xla_force_host_platform_device_count=4')
   one, one_result = reference_run
-  four, four_result = train_testlib.run(train_config, tmp_path / 'four', env)
+  four, four_result = train_helpers.run(train_config, tmp_path / 'four', env)
   assert (one_result['devices'], four_result['devices']) == (1, 4)
   np.testing.assert_allclose(four_result['loss'], one_result['loss'],
                              rtol=1e-4)
@@ -92,7 +92,7 @@ def test_four_devices_give_the_loss_and_params_of_one(train_config, tmp_path,
 
 def _run_two_processes(config, workdir, env):
   return distributed_helpers.run_processes(
-      train_testlib.run_command(config, workdir), 2, env)
+      train_helpers.run_command(config, workdir), 2, env)
 
 
 @pytest.mark.slow

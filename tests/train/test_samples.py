@@ -256,8 +256,8 @@ def test_the_trainer_aggregates_with_its_own_policy(batch, tmp_path):
   the aggregated frames, and trains on them."""
   from cplanner_jax import sharding  # pylint: disable=g-import-not-at-top
   from cplanner_jax.train import trainer as trainer_lib  # pylint: disable=g-import-not-at-top
-  from tests.train import train_testlib  # pylint: disable=g-import-not-at-top
-  config = train_testlib.tiny_config(str(tmp_path / 'none*'),
+  from tests.train import train_helpers  # pylint: disable=g-import-not-at-top
+  config = train_helpers.tiny_config(str(tmp_path / 'none*'),
                                      str(tmp_path / 'tfds'))
   config.batch_size = 2
   config.validation.num_scenarios = 0

@@ -9,7 +9,7 @@ import pytest
 from cplanner_jax.configs import training
 from cplanner_jax.train import trainer as trainer_lib
 from cplanner_jax.train import validation as validation_lib
-from tests.train import train_testlib
+from tests.train import train_helpers
 
 
 def _fake_split(directory, split, seed, version='2.2.0'):
@@ -23,7 +23,7 @@ def _fake_split(directory, split, seed, version='2.2.0'):
 
 
 def _config(tmp_path, selection, reported):
-  config = train_testlib.tiny_config(
+  config = train_helpers.tiny_config(
       _fake_split(tmp_path / 'train', 'train', 0), str(tmp_path / 'tfds'))
   config.validation.path = selection
   config.validation.reported_paths = tuple(reported)

@@ -15,13 +15,13 @@ from cplanner_jax.planning import checkpoint as checkpoints
 from cplanner_jax.sim import env
 from cplanner_jax.sim.config import sim_config_from
 from cplanner_jax.train import trainer
-from tests.train import train_testlib
+from tests.train import train_helpers
 
 
 @pytest.fixture(scope='module')
 def trained_workdir(train_split, tmp_path_factory):
   """A workdir of the tiny default config, trained in this process."""
-  config = train_testlib.tiny_config(
+  config = train_helpers.tiny_config(
       train_split, str(tmp_path_factory.getbasetemp() / 'tfds'))
   workdir = tmp_path_factory.mktemp('trained')
   trainer.train(config, workdir)
