@@ -136,11 +136,22 @@ def plot_trajectories(ax, trajectory: datatypes.Trajectory, metadata,
       ax.plot(x, y, color='#9ecae1', lw=0.6, alpha=0.8, zorder=2)
 
 
+def check_timestep(timestep: int, num_frames: int,
+                   field: str = 'timestep') -> None:
+  """Raises ValueError, naming `field`, unless `timestep` is one of
+  `num_frames` frames (NumPy would read a negative one from the end and
+  JAX clamps one past the end: both draw the wrong frame silently)."""
+  if not 0 <= int(timestep) < num_frames:
+    raise ValueError(f'{field}={timestep} is not a frame: the frames are '
+                     f'0..{num_frames - 1}')
+
+
 def plot_scenario(scenario: datatypes.Scenario, ax=None, *,
                   timestep: int = datatypes.CURRENT_TIME_INDEX,
                   radius: float = 60.0, sdc_frame: bool = True, title=None,
                   show_direction: bool = False):
   """Roadgraph, objects at `timestep` and future paths around the SDC."""
+  check_timestep(timestep, np.shape(scenario.log_trajectory.valid)[-1])
   if ax is None:
     _, ax = plt.subplots(figsize=(6, 6))
   traj = scenario.log_trajectory
@@ -169,7 +180,9 @@ def save_scenario_png(scenario, path, *, title=None, size=4.0, dpi=90,
                       **kwargs):
   """Renders one scenario to a small PNG file."""
   fig, ax = plt.subplots(figsize=(size, size))
-  plot_scenario(scenario, ax, title=title, **kwargs)
-  fig.tight_layout()
-  fig.savefig(path, dpi=dpi)
-  plt.close(fig)
+  try:
+    plot_scenario(scenario, ax, title=title, **kwargs)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+  finally:
+    plt.close(fig)

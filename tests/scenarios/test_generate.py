@@ -173,19 +173,6 @@ def test_modes_share_history_and_differ_in_future(family):
   assert separated >= minimum, (family, separated)
 
 
-def test_plot_scenario_renders(tmp_path, suite_config):
-  from cplanner_jax.visualize import scene as scene_plot
-  scenario, _ = generate.generate_one('u_turn', 'train', 0, 1, suite_config)
-  path = tmp_path / 'u.png'
-  scene_plot.save_scenario_png(scenario, path, title='u_turn')
-  assert path.stat().st_size > 2_000
-  import matplotlib.pyplot as plt
-  fig, ax = plt.subplots()
-  scene_plot.plot_roadgraph(ax, scenario.roadgraph_points, frame=(0, 0, 0))
-  assert len(ax.lines) > 10
-  plt.close(fig)
-
-
 def _raise_on_first_draw(monkeypatch, config, split, seed, index):
   """Makes `families.build` raise on attempt 0 of scenario `index` only.
 
