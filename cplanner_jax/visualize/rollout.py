@@ -147,6 +147,7 @@ class RolloutRenderer:
 
   def draw(self, frame: int) -> np.ndarray:
     a = self.arrays
+    scene.check_timestep(frame, a['valid'].shape[1], field='frame')
     valid = a['valid'][:, frame].astype(bool)
     corners = _boxes(a['x'][valid, frame], a['y'][valid, frame],
                      a['yaw'][valid, frame], self.length[valid],

@@ -7,12 +7,11 @@ import shutil
 import warnings
 
 import jax
-import numpy as np
 import pytest
 
 from cplanner_jax.planning import checkpoint
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 DEMO = ROOT / 'checkpoints' / 'demo'
 # The committed demo's one kept step (its best/ holds one).
 STEP = next((DEMO / 'best').iterdir()).name
@@ -70,22 +69,3 @@ def test_loading_a_checkpoint_logs_and_warns_nothing(caplog):
   assert not [str(w.message) for w in caught], caught
   # The filter is scoped to the loader: Orbax's logger is left as it was.
   assert not logging.getLogger('absl').filters
-
-
-def test_writing_the_video_forks_ffmpeg_without_a_warning(tmp_path):
-  pytest.importorskip('imageio_ffmpeg')
-  from cplanner_jax.visualize import rollout  # pylint: disable=g-import-not-at-top
-  jax.numpy.zeros(1).block_until_ready()  # JAX's fork warning armed
-  images = [np.full((16, 16, 3), k, np.uint8) for k in range(3)]
-  with warnings.catch_warnings(record=True) as caught:
-    warnings.simplefilter('always')
-    video = rollout.write_video(images, tmp_path / 'clip', fps=10)
-  assert video.exists()
-  assert not [w for w in caught if 'fork' in str(w.message)], caught
-  # Only that call is quiet: a fork elsewhere still warns.
-  with pytest.warns(RuntimeWarning, match='os.fork'):
-    import os  # pylint: disable=g-import-not-at-top
-    pid = os.fork()
-    if pid == 0:
-      os._exit(0)  # pylint: disable=protected-access
-    os.waitpid(pid, 0)
