@@ -57,6 +57,8 @@ def log_replay_state(scenario: datatypes.Scenario,
                      timestep: int = datatypes.CURRENT_TIME_INDEX
                      ) -> SimulatorState:
   """The state at `timestep` with the log replayed up to it."""
+  scene.check_timestep(timestep,
+                       np.shape(scenario.log_trajectory.valid)[-1])
   state = env.reset(scenario)
   return state.replace(sim_trajectory=state.log_trajectory,
                        timestep=jax.numpy.asarray(timestep, jax.numpy.int32))

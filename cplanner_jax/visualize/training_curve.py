@@ -34,7 +34,9 @@ def read_metrics(workdir: pathlib.Path) -> tuple[list[dict], list[dict]]:
           [r for r in ordered if r['kind'] == 'validation'])
 
 
-def plot(workdir: pathlib.Path, out: pathlib.Path, title: str = '') -> None:
+def figure(workdir: pathlib.Path, title: str = ''):
+  """The figure of `workdir`'s curve: the training loss (left) and one line
+  per closed-loop rate (right); the caller closes it."""
   train, validation = read_metrics(workdir)
   fig, (ax_loss, ax_val) = plt.subplots(1, 2, figsize=(10, 3.6))
   ax_loss.plot([r['step'] for r in train], [r['loss'] for r in train],
@@ -54,6 +56,12 @@ def plot(workdir: pathlib.Path, out: pathlib.Path, title: str = '') -> None:
   ax_val.legend()
   fig.suptitle(title or f'training run {workdir.name}')
   fig.tight_layout()
+  return fig
+
+
+def plot(workdir: pathlib.Path, out: pathlib.Path, title: str = '') -> None:
+  """Writes `workdir`'s curve to the PNG `out`."""
+  fig = figure(workdir, title)
   out.parent.mkdir(parents=True, exist_ok=True)
   fig.savefig(out, dpi=110)
   plt.close(fig)
