@@ -73,3 +73,36 @@ def test_other_layouts_are_refused(observation):
     candidates.candidate_costs(
         observation, _plans(),
         tokenize.TokenizerConfig.for_layout('latentdriver'))
+
+
+def test_the_weights_decide_which_plan_is_the_cheapest(observation):
+  plans = _plans()
+  select = jax.jit(candidates.select_plan, static_argnames='cost')
+  # Default weights: the slow plan (no collision, on the road, progress).
+  np.testing.assert_array_equal(select(observation, plans), plans[2])
+  # Collisions free: the most progress wins, into the stopped car.
+  np.testing.assert_array_equal(
+      select(observation, plans, cost=candidates.CandidateCost(collision=0.0)),
+      plans[0])
+  # Off-road free: the right turn ties with the slow plan's progress; the
+  # tie goes to the lower index.
+  free = candidates.CandidateCost(offroad=0.0)
+  np.testing.assert_array_equal(select(observation, plans, cost=free),
+                                plans[2])
+  np.testing.assert_array_equal(select(observation, plans[::-1], cost=free),
+                                plans[3])  # now first: the right turn
+  # Nothing weighed: every plan costs 0 and the first is kept.
+  nothing = candidates.CandidateCost(collision=0.0, offroad=0.0, progress=0.0)
+  np.testing.assert_array_equal(
+      select(observation, plans[::-1], cost=nothing), plans[::-1][0])
+
+
+def test_one_candidate_is_kept_as_it_is(observation):
+  plan = _plans()[1:2]  # [1, H, 3]
+  np.testing.assert_array_equal(
+      jax.jit(candidates.select_plan)(observation, plan), plan[0])
+
+
+def test_plans_without_a_candidate_axis_are_refused(observation):
+  with pytest.raises(AssertionError, match='rank'):
+    candidates.candidate_costs(observation, _plans()[0])
