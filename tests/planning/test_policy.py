@@ -254,3 +254,25 @@ def test_bad_sampler_settings_are_refused():
     planning.PolicyConfig(steps=0)
   with pytest.raises(ValueError, match='policy.num_candidates=0'):
     planning.PolicyConfig(num_candidates=0)
+
+
+def test_one_candidate_executes_the_first_step_of_its_plan(planners,
+                                                          observations):
+  """K = 1 is the paper's policy: no scoring, the sampled plan's first
+  step; K copies of that plan choose it again."""
+  planner, _ = planners['consistency']
+  observation = observations[0]
+  normalized = jax.random.normal(jax.random.key(3),
+                                 (2, 1, planner.action_space.dim))
+  choose = lib.JIT(lambda o, n: planning.choose_action(planner, o, n))
+  single = choose(observation, normalized)
+  np.testing.assert_allclose(single.data, _first_step(planner, normalized),
+                             rtol=1e-6, atol=1e-6)
+  assert single.valid.shape == (2, 1) and bool(jnp.all(single.valid))
+  assert single.info['candidates'].shape == (2, 1, lib.HORIZON, 2)
+  np.testing.assert_array_equal(single.info['plan'],
+                                single.info['candidates'][:, 0])
+  copies = choose(observation, jnp.repeat(normalized, 3, axis=1))
+  np.testing.assert_allclose(copies.data, single.data, rtol=1e-6, atol=1e-6)
+  np.testing.assert_allclose(copies.info['plan'], single.info['plan'],
+                             rtol=1e-6, atol=1e-6)
