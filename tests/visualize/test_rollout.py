@@ -158,7 +158,6 @@ def test_missing_outputs_name_the_flag_and_the_path(evaluated, tmp_path):
 
 def test_writing_the_video_forks_ffmpeg_without_a_warning(tmp_path):
   pytest.importorskip('imageio_ffmpeg')
-  from cplanner_jax.visualize import rollout  # pylint: disable=g-import-not-at-top,redefined-outer-name,reimported
   jax.numpy.zeros(1).block_until_ready()  # JAX's fork warning armed
   images = [np.full((16, 16, 3), k, np.uint8) for k in range(3)]
   with warnings.catch_warnings(record=True) as caught:

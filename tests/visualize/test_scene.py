@@ -51,8 +51,8 @@ def test_one_box_per_object_valid_at_the_frame(timestep):
   boxes = [p for p in ax.patches if isinstance(p, patches.Polygon)]
   valid = np.asarray(scenario.log_trajectory.valid)[:, timestep]
   assert len(boxes) == valid.sum() > 1
-  red = [b for b in boxes
-         if colors.same_color(b.get_facecolor(), scene._SDC_COLOUR)]  # pylint: disable=protected-access
+  sdc_colour = scene._SDC_COLOUR  # pylint: disable=protected-access
+  red = [b for b in boxes if colors.same_color(b.get_facecolor(), sdc_colour)]
   assert len(red) == 1
   # The SDC's frame: its box is centred on the origin.
   np.testing.assert_allclose(red[0].get_xy()[:4].mean(0), [0, 0], atol=1e-6)

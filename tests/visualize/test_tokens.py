@@ -31,7 +31,8 @@ def test_one_rectangle_per_unmasked_token_and_the_field_of_view(layout):
       state, static, config=config)
   mask = np.asarray(observation.mask)
   ax = tokens.plot_tokens(state, static, config)
-  boxes = [p for p in ax.patches if type(p) is patches.Polygon]  # pylint: disable=unidiomatic-typecheck
+  # Token boxes are Polygons; the field of view is the one Rectangle.
+  boxes = [p for p in ax.patches if isinstance(p, patches.Polygon)]
   assert len(boxes) == mask.sum() > 3
   fields = [p for p in ax.patches if isinstance(p, patches.Rectangle)]
   assert len(fields) == 1 and fields[0].get_label() == 'field of view'
