@@ -2,9 +2,9 @@
 pictures of docs/scenarios), each a PNG of the asked size (about 13 s:
 twelve scenarios generated)."""
 
-import visualize_helpers
 from cplanner_jax.scenarios import families
 from cplanner_jax.visualize import render_families
+from tests.visualize import visualize_helpers
 
 
 def test_one_picture_per_family(tmp_path, capsys):

@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 from matplotlib import colors
 
-import visualize_helpers
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import writer
 from cplanner_jax.evaluation import outputs
 from cplanner_jax.evaluation import rollout as rollout_lib
 from cplanner_jax.visualize import rollout
+from tests.visualize import visualize_helpers
 
 NUM_CANDIDATES, HORIZON = 4, 3
 OVERLAP_FRAME, OFFROAD_FRAME = 40, 50

@@ -9,10 +9,10 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib import colors, patches  # noqa: E402
 
-import visualize_helpers  # noqa: E402
 from cplanner_jax.data import datatypes  # noqa: E402
 from cplanner_jax.scenarios import generate  # noqa: E402
 from cplanner_jax.visualize import scene  # noqa: E402
+from tests.visualize import visualize_helpers  # noqa: E402
 
 
 @pytest.fixture(scope='module')

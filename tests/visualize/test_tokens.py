@@ -12,12 +12,12 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib import patches  # noqa: E402
 
-import visualize_helpers  # noqa: E402
 from cplanner_jax.data import writer  # noqa: E402
 from cplanner_jax.tokenize import TokenizerConfig  # noqa: E402
 from cplanner_jax.tokenize import build_static  # noqa: E402
 from cplanner_jax.tokenize import tokenize  # noqa: E402
 from cplanner_jax.visualize import tokens  # noqa: E402
+from tests.visualize import visualize_helpers  # noqa: E402
 
 
 @pytest.mark.parametrize('layout', ['default', 'latentdriver'])

@@ -7,8 +7,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-import visualize_helpers
 from cplanner_jax.visualize import training_curve
+from tests.visualize import visualize_helpers
 
 
 def test_curve_keeps_the_last_row_of_a_repeated_step(tmp_path):

@@ -1,7 +1,8 @@
 """A generated scenario to draw and the size of a written PNG.
 
-Imported by name (`import visualize_helpers`): pytest puts this folder on
-`sys.path` (no `__init__.py`, as in tests/sim)."""
+`tests/visualize` is a package (`from tests.visualize import
+visualize_helpers`): its `test_tokens.py` shares its name with
+tests/tokenize's."""
 
 import functools
 import pathlib
