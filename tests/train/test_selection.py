@@ -7,6 +7,7 @@ import json
 import pytest
 
 from cplanner_jax.configs import training
+from cplanner_jax.data import reader
 from cplanner_jax.train import trainer as trainer_lib
 from cplanner_jax.train import validation as validation_lib
 from tests.train import train_helpers
@@ -80,7 +81,7 @@ def test_another_seed_is_accepted_and_is_the_split_read(tmp_path,
     read.append(spec)
     return iter(())
 
-  monkeypatch.setattr(trainer_lib.reader, 'read_scenarios', fake_read)
+  monkeypatch.setattr(reader, 'read_scenarios', fake_read)
   trainer = trainer_lib.Trainer(config, tmp_path / 'workdir')
   with pytest.raises(FileNotFoundError, match='config.validation.path'):
     trainer.make_validation()
