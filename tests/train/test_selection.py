@@ -7,9 +7,10 @@ import json
 import pytest
 
 from cplanner_jax.configs import training
+from cplanner_jax.data import reader
 from cplanner_jax.train import trainer as trainer_lib
 from cplanner_jax.train import validation as validation_lib
-from tests.train import train_testlib
+from tests.train import train_helpers
 
 
 def _fake_split(directory, split, seed, version='2.2.0'):
@@ -23,7 +24,7 @@ def _fake_split(directory, split, seed, version='2.2.0'):
 
 
 def _config(tmp_path, selection, reported):
-  config = train_testlib.tiny_config(
+  config = train_helpers.tiny_config(
       _fake_split(tmp_path / 'train', 'train', 0), str(tmp_path / 'tfds'))
   config.validation.path = selection
   config.validation.reported_paths = tuple(reported)
@@ -80,7 +81,7 @@ def test_another_seed_is_accepted_and_is_the_split_read(tmp_path,
     read.append(spec)
     return iter(())
 
-  monkeypatch.setattr(trainer_lib.reader, 'read_scenarios', fake_read)
+  monkeypatch.setattr(reader, 'read_scenarios', fake_read)
   trainer = trainer_lib.Trainer(config, tmp_path / 'workdir')
   with pytest.raises(FileNotFoundError, match='config.validation.path'):
     trainer.make_validation()
