@@ -1,6 +1,6 @@
 """Planner model sizes ('paper', 'small', 'tiny').
 
-    python -m cplanner_jax.models.summary --size paper
+    python -m cplanner_jax.model_summary --size paper
 
 The defaults live in the package, `cplanner_jax/configs/planner.py`, so that
 an installed package has them too; this file re-exports them for the command

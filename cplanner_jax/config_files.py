@@ -35,7 +35,7 @@ def _defines_get_config(path: str) -> bool:
 
 def names() -> tuple[str, ...]:
   """The package's configs: its modules with a `get_config()` ('evaluate',
-  'suite', 'tokenizer', ...; not the method registry `methods`).
+  'suite', 'tokenizer', ...).
 
   Read from the source, so that listing them imports none of them.
   """

@@ -18,8 +18,9 @@ def test_names_are_the_package_modules_with_a_get_config():
                                       f'{stem}.py').read_text()}
   assert set(config_files.names()) == configs
   assert {'evaluate', 'suite', 'tokenizer'} <= configs
-  # The method registry is a module of the package but no config.
-  assert 'methods' in package_files and 'methods' not in configs
+  # Every module there is a config: the method registry sits in the
+  # bottom layer (`cplanner_jax/methods.py`), so no config import pulls it.
+  assert configs == package_files and 'methods' not in configs
   # Every repository config file has its defaults in the package.
   assert {f.stem for f in (ROOT / 'configs').glob('*.py')} <= configs
 

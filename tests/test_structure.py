@@ -16,22 +16,24 @@ PACKAGE = ROOT / 'cplanner_jax'
 # Bottom first. Modules of one entry may import each other; an import from a
 # later entry is an import running up a layer.
 LAYERS = (
-    ('config_files', 'cli', 'sharding'),
+    # Small utilities, and the method registry (`methods`), which names every
+    # ego policy for models, planning, training and evaluation alike.
+    ('config_files', 'cli', 'sharding', 'methods'),
     ('data',),
     ('sim',),
     ('scenarios',),
     ('tokenize',),
     ('generative',),
-    # The package's ml_collections defaults, built from the frozen
-    # dataclasses of the layers below (the padding, the protocol, the
-    # tokenizer, the generative core), and the method registry; the layers
-    # above take their settings from them.
-    ('configs',),
     ('models',),
     ('planning',),
     ('evaluation',),
     ('train', 'visualize'),
-    ('evaluate', 'demo'),  # command lines
+    # The package's ml_collections defaults, built from the frozen
+    # dataclasses of every layer below (the padding, the protocol, the
+    # tokenizer, the generative core, the action space, the sampler, the
+    # training samples); only the command lines read them.
+    ('configs',),
+    ('evaluate', 'demo', 'model_summary'),  # command lines
 )
 MAX_SOURCE_LINES = 700
 

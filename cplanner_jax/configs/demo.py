@@ -56,7 +56,6 @@ def get_config(kind: str = 'consistency'):
   config.planner.encoder.max_tokens = 64
   config.data.train_path = TRAIN_PATH
   config.batch_size = 64
-  config.data.frames_per_scenario = 1
   config.num_train_steps = DEMO_STEPS
   config.eval_every = DEMO_STEPS // 4
   config.checkpoint_every = DEMO_STEPS // 8

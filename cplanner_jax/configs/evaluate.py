@@ -16,6 +16,7 @@ import ml_collections
 
 from cplanner_jax import config_files
 from cplanner_jax.data import datatypes
+from cplanner_jax.planning import policy as policy_lib
 from cplanner_jax.sim.config import PROTOCOL
 
 
@@ -37,7 +38,7 @@ def get_config() -> ml_collections.ConfigDict:
   config.data.max_num_roadgraph_points = padding.max_num_roadgraph_points
 
   config.policy = ml_collections.ConfigDict()
-  # A method of `cplanner_jax.configs.methods`: 'expert' |
+  # A method of `cplanner_jax.methods`: 'expert' |
   # 'constant_velocity' | learned (these need `checkpoint`, a workdir of
   # that planner kind): 'consistency' | 'diffusion' | 'mlp' | 'plant'.
   # 'mlp_decoder' is still read as 'mlp'.
@@ -49,7 +50,7 @@ def get_config() -> ml_collections.ConfigDict:
   # steps (None: the method's `default_steps`, 10 for diffusion, 1
   # otherwise).
   config.policy.steps = ml_collections.config_dict.placeholder(int)
-  config.policy.num_candidates = 1
+  config.policy.num_candidates = policy_lib.PolicyConfig().num_candidates
 
   # The fields of `cplanner_jax.sim.config.SimConfig` (its docstring says
   # what each means), at the planning protocol `PROTOCOL`, their one owner:

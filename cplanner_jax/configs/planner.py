@@ -1,6 +1,6 @@
 """Planner model sizes: scene encoder, route encoder, decoder, action space.
 
-    python -m cplanner_jax.models.summary --size paper
+    python -m cplanner_jax.model_summary --size paper
 
 `get_config(size)` with size 'paper' (docs/PAPER.md: the bert-mini encoder of the
 PlanT / EasyChauffeur baselines and the paper's DiT decoder), 'small' (a CPU
@@ -15,7 +15,8 @@ network F (their parametrisations and training live in
 
 import ml_collections
 
-from cplanner_jax.configs import methods
+from cplanner_jax import methods
+from cplanner_jax.models import actions as actions_lib
 
 SIZES = ('paper', 'small', 'tiny')
 KINDS = methods.KINDS  # The learned methods of the registry.
@@ -72,23 +73,7 @@ def get_config(size: str = 'paper') -> ml_collections.ConfigDict:
   config.plant = ml_collections.ConfigDict()
   config.plant.gru_width = 64
 
-  # Actions: H steps of the ego-frame DeltaLocal (dx, dy, dyaw) per 0.1 s,
-  # normalised to [-1, 1] with LatentDriver's ranges (docs/LATENTDRIVER.md).
-  # The horizon is open in the paper; 1 = the executed step only.
-  config.action = ml_collections.ConfigDict()
-  config.action.horizon = 1
-  config.action.ranges = ml_collections.ConfigDict({
-      'dx': (-0.14, 6.0), 'dy': (-0.35, 0.35), 'dyaw': (-0.15, 0.15)})
-  # Standardisation (models/actions.py): the trainer fits `mean` and `std`
-  # of the range-normalised expert steps (dx, dy, dyaw) on the training
-  # data before the run, when they are None, and writes them into the
-  # workdir's config.json, so evaluation encodes as training did. The model
-  # then sees each dimension at mean 0 and std generative sigma_data (0.5),
-  # instead of dy and dyaw decisions of ~0.01 on the ranges. False, or a
-  # config.json without these fields: the ranges alone (as before).
-  config.action.standardize = True
-  config.action.mean = None  # (dx, dy, dyaw), fitted
-  config.action.std = None  # (dx, dy, dyaw), fitted
+  config.action = action_config(actions_lib.ActionSpace())
 
   if size == 'small':
     config.encoder.update(num_layers=2, width=64, num_heads=4, ffn_width=128)
@@ -102,4 +87,31 @@ def get_config(size: str = 'paper') -> ml_collections.ConfigDict:
                           freq_dim=32)
     config.mlp.update(hidden_width=32, num_layers=1)
     config.plant.gru_width = 16
+  return config
+
+
+def action_config(space: actions_lib.ActionSpace
+                  ) -> ml_collections.ConfigDict:
+  """The `action` block of `space` (`ActionSpace.from_config` reads it back).
+
+  Actions: H steps of the ego-frame DeltaLocal (dx, dy, dyaw) per 0.1 s,
+  normalised to [-1, 1] with LatentDriver's ranges (docs/LATENTDRIVER.md);
+  the horizon is open in the paper, 1 = the executed step only. Horizon,
+  ranges and statistics are `models/actions.py: ActionSpace`'s.
+  """
+  config = ml_collections.ConfigDict()
+  config.horizon = space.horizon
+  config.ranges = ml_collections.ConfigDict({
+      name: (low, high)
+      for name, low, high in zip(actions_lib.NAMES, space.low, space.high)})
+  # Standardisation (models/actions.py): the trainer fits `mean` and `std`
+  # of the range-normalised expert steps (dx, dy, dyaw) on the training
+  # data before the run, when they are None, and writes them into the
+  # workdir's config.json, so evaluation encodes as training did. The model
+  # then sees each dimension at mean 0 and std generative sigma_data (0.5),
+  # instead of dy and dyaw decisions of ~0.01 on the ranges. False, or a
+  # config.json without these fields: the ranges alone (as before).
+  config.standardize = True
+  config.mean = space.mean  # (dx, dy, dyaw), fitted
+  config.std = space.std  # (dx, dy, dyaw), fitted
   return config

@@ -45,7 +45,7 @@ def _method(policy: str, checkpoint: str = '', steps=None,
             num_candidates: int = 1, budget: str = '',
             size: str = 'demo', training_seeds=()) -> ml_collections.ConfigDict:
   method = ml_collections.ConfigDict()
-  # A name of `cplanner_jax.configs.methods` (the row's name is its key).
+  # A name of `cplanner_jax.methods` (the row's name is its key).
   method.policy = policy
   # With training_seeds, `checkpoint` holds '{training_seed}' and the row is
   # the mean ± std over those training runs.

@@ -20,21 +20,25 @@ OneCycleLR stays available: `--config.optimizer.schedule=onecycle
 
 import ml_collections
 
+from cplanner_jax import config_files
+from cplanner_jax import methods
 from cplanner_jax.configs import evaluate as evaluate_config
 from cplanner_jax.configs import generative as generative_config
-from cplanner_jax.configs import methods
 from cplanner_jax.configs import planner as planner_config
-from cplanner_jax.configs import suite as suite_config
 from cplanner_jax.configs import reproduce as reproduce_config
+from cplanner_jax.configs import suite as suite_config
 from cplanner_jax.configs import tokenizer as tokenizer_config
 from cplanner_jax.data import datatypes
+from cplanner_jax.planning import policy as policy_lib
+from cplanner_jax.train import first_run
+from cplanner_jax.train import samples as samples_lib
 
 # WOMD v1.1 training split (docs/PAPER.md).
 WOMD_TRAIN_SCENARIOS = 487_002
 
-# Where the embedded suite's splits live by default: the training configs
-# read them there, and the trainer generates them there on first use.
-SUITE_DIR = 'data_cache/suite'
+# Where the embedded suite's splits live by default (owned by the trainer,
+# which generates them there on first use).
+SUITE_DIR = first_run.SUITE_DIR
 
 
 def suite_split_path(split: str, name: str = '') -> str:
@@ -84,9 +88,12 @@ def get_config(kind: str = 'consistency',
   padding = datatypes.PaddingConfig()
   config.data.max_num_objects = padding.max_num_objects
   config.data.max_num_roadgraph_points = padding.max_num_roadgraph_points
-  config.data.frames_per_scenario = 1
-  # Frames a sample may be drawn at (the closed loop plans at 10 .. 89).
-  config.data.frame_range = (10, 89)
+  # How samples are drawn, owned by `train/samples.py: SampleConfig`:
+  # frames per scenario, and the frames a sample may be drawn at (the
+  # closed loop plans at 10 .. 89).
+  samples = samples_lib.SampleConfig()
+  config.data.frames_per_scenario = samples.frames_per_scenario
+  config.data.frame_range = samples.frame_range
   # A train_path or validation.path inside SUITE_DIR (`suite_split_path`)
   # that matches no file is generated there before training starts: this
   # many scenarios of that split, of suite seed `seed` (training) or
@@ -104,27 +111,23 @@ def get_config(kind: str = 'consistency',
   # States off the log, labelled with the expert's way back
   # (train/samples.py). Each expert step removes 1 / correction_steps of the
   # ego's offset from the log (pose and yaw): back over about a second.
-  config.data.correction_steps = 10
+  config.data.correction_steps = samples.correction_steps
   # Ego start perturbation: a biased drift of `drift_steps` clipped
   # DeltaLocal steps from the log, then 0..max_correction_steps expert
   # steps. On by default: without it nothing in the data shows a way back
   # from an offset (issue 22: OR 64 -> 3, CR 35 -> 5 on a fresh split).
-  config.data.perturbation = ml_collections.ConfigDict()
-  config.data.perturbation.probability = 0.5
-  config.data.perturbation.max_lateral = 1.0  # m, drift over drift_steps
-  config.data.perturbation.max_longitudinal = 1.0  # m
-  config.data.perturbation.max_yaw = 0.15  # rad
-  config.data.perturbation.max_speed_scale = 0.3
-  config.data.perturbation.max_correction_steps = 5
-  config.data.perturbation.drift_steps = 5
+  # The bounds (m over drift_steps, rad, speed scale) are
+  # `PerturbationConfig`'s; the dataclass is off (probability 0) unless a
+  # config turns it on, as this one does.
+  config.data.perturbation = config_files.config_dict_from(
+      samples_lib.PerturbationConfig(probability=0.5))
   # Closed-loop aggregation (DAgger-style): the first `frames` of each
   # scenario's frames are states the trained policy reaches after
   # `rollout_steps` steps from the log, in the graph (0: off; it costs about
   # rollout_steps planner calls per aggregated frame).
-  config.data.aggregation = ml_collections.ConfigDict()
-  config.data.aggregation.frames = 0
-  config.data.aggregation.rollout_steps = 5
-  config.data.aggregation.params = 'ema'  # 'ema' | 'current'
+  # `AggregationConfig`'s fields; params 'ema' | 'current'.
+  config.data.aggregation = config_files.config_dict_from(
+      samples.aggregation)
 
   # Clipping, then AdamW (trainer.make_optimizer), on a linear warm-up
   # then a cosine to `final_fraction` of the peak (schedule
@@ -196,7 +199,7 @@ def get_config(kind: str = 'consistency',
   config.policy = ml_collections.ConfigDict()
   # The method's default sampler steps (the registry's).
   config.policy.steps = methods.get(kind, 'config.planner.kind').default_steps
-  config.policy.num_candidates = 1
+  config.policy.num_candidates = policy_lib.PolicyConfig().num_candidates
 
   config.progress_bar = True
   return config

@@ -8,7 +8,7 @@ line, `cplanner_jax.evaluate`, which imports them):
   * `rollout`: the jitted batch rollout and its per-scenario rows;
   * `summary`: OR, CR, PR, mAR from rows, and the printed table;
   * `outputs`: the resumable output files and the multi-process gather;
-  * `policies`: the ego policies by registry name (`configs/methods.py`);
+  * `policies`: the ego policies by registry name (`methods.py`);
   * `evaluator`: `Evaluator` (the sequence every caller runs) and
     `evaluate(config)` (a config's run over its scenario stream);
   * `reproduce`: the reproduction table, `evaluate` per method and seed.

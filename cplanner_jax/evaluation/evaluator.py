@@ -36,9 +36,9 @@ import jax
 import ml_collections
 import numpy as np
 
+from cplanner_jax import methods
 from cplanner_jax import sharding
 from cplanner_jax import tokenize
-from cplanner_jax.configs import methods
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import reader
 from cplanner_jax.evaluation import outputs

@@ -17,7 +17,7 @@ import pathlib
 import ml_collections
 from jax.experimental import multihost_utils
 
-from cplanner_jax.configs import methods
+from cplanner_jax import methods
 from cplanner_jax.data import reader
 
 ROWS_FILE = 'per_scenario.jsonl'

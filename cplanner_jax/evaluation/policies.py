@@ -1,4 +1,4 @@
-"""The evaluator's ego policies, by registry name (`configs/methods.py`).
+"""The evaluator's ego policies, by registry name (`methods.py`).
 
 A reference method is a scripted policy on the simulator state; a learned
 one is the planner of a training workdir, sampled as `config.policy` asks
@@ -12,8 +12,8 @@ from typing import Any, Callable
 
 import ml_collections
 
+from cplanner_jax import methods
 from cplanner_jax import planning
-from cplanner_jax.configs import methods
 from cplanner_jax.planning import checkpoint
 from cplanner_jax.sim import dynamics as dynamics_lib
 from cplanner_jax.sim.agents import expert

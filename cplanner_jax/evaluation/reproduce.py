@@ -7,7 +7,7 @@ For each method and evaluation seed it runs `evaluator.evaluate` (outputs in
 then reports OR / CR / PR as mean ± std over the seeds (sample std, ddof 1),
 mAR, and the same over the mean of the intention classes. A learned method
 whose checkpoint is absent is listed as not run. A deterministic method
-(`configs/methods.py`: expert, constant velocity, the regression heads; a
+(`methods.py`: expert, constant velocity, the regression heads; a
 method's `policy` is a name of that registry) gives the same rows for
 every seed, so with `skip_deterministic_seeds` it is evaluated once and its
 std is 0 by construction.
@@ -40,7 +40,7 @@ import jax
 import ml_collections
 import numpy as np
 
-from cplanner_jax.configs import methods
+from cplanner_jax import methods
 from cplanner_jax.evaluation import evaluator
 
 METRICS = ('OR', 'CR', 'PR', 'mAR', 'failure')

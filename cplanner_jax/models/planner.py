@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from cplanner_jax.configs import methods
+from cplanner_jax import methods
 from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.models.baselines import MLPHead, PlanTHead
 from cplanner_jax.models.decoder import DiTDecoder

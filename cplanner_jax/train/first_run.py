@@ -11,9 +11,13 @@ import jax
 import ml_collections
 from jax.experimental import multihost_utils
 
-from cplanner_jax.configs import training as training_config
 from cplanner_jax.data import reader
 from cplanner_jax.scenarios import generate as generate_lib
+
+# Where the embedded suite's splits live by default: the training configs
+# (`configs/training.py: suite_split_path`) read them there, and
+# `ensure_data` generates them there on first use.
+SUITE_DIR = 'data_cache/suite'
 
 
 def ensure_data(config: ml_collections.ConfigDict) -> None:
@@ -68,7 +72,7 @@ def _suite_split_dir(path: str, split: str) -> pathlib.Path | None:
   directly inside the suite's directory (SUITE_DIR/NAME/split.tfrecord*),
   else None."""
   path = pathlib.Path(path)
-  suite_dir = pathlib.Path(training_config.SUITE_DIR).absolute()
+  suite_dir = pathlib.Path(SUITE_DIR).absolute()
   if (path.name == f'{split}.tfrecord*' and
       path.absolute().parent.parent == suite_dir):
     return path.parent

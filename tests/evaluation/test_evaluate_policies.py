@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from cplanner_jax import evaluation, models, planning, tokenize
+from cplanner_jax import methods
 from cplanner_jax.configs import evaluate as evaluate_config
-from cplanner_jax.configs import methods
 from cplanner_jax.configs import reproduce as reproduce_config
 from cplanner_jax.configs import training
 from cplanner_jax.data import datatypes, reader

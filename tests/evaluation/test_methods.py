@@ -1,4 +1,4 @@
-"""The method registry (`configs/methods.py`) is the one list of names: the
+"""The method registry (`methods.py`) is the one list of names: the
 planner kinds, the evaluator's policies and the seed-independent methods
 all come from it, and a name outside it is refused naming its field."""
 
@@ -8,7 +8,7 @@ import pytest
 
 from cplanner_jax import demo
 from cplanner_jax import evaluation
-from cplanner_jax.configs import methods
+from cplanner_jax import methods
 from cplanner_jax.configs import planner as planner_config
 from cplanner_jax.configs import reproduce as reproduce_config
 from cplanner_jax.configs import training

@@ -12,7 +12,7 @@ from cplanner_jax.configs import planner as planner_config
 from cplanner_jax.models import ActionSpace
 from cplanner_jax.models import example_observation
 from cplanner_jax.models import make_planner
-from cplanner_jax.models import summary
+from cplanner_jax import model_summary
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
@@ -47,7 +47,7 @@ def test_unknown_size_and_kind_are_errors():
 
 
 def test_summary_prints_every_kind(capsys):
-  summary.main(['--size', 'tiny', '--json'])
+  model_summary.main(['--size', 'tiny', '--json'])
   numbers = json.loads(capsys.readouterr().out)
   assert tuple(numbers) == planner_config.KINDS
   for kind, values in numbers.items():
@@ -59,4 +59,4 @@ def test_summary_prints_every_kind(capsys):
     # A regression head reads the CLS alone, so XLA may drop the last
     # layer's work on the other tokens: the step can cost less than encode.
     assert values['flops_step'] > 0.9 * values['flops_encode']
-  assert 'consistency' in summary._format(numbers, 'tiny')
+  assert 'consistency' in model_summary._format(numbers, 'tiny')

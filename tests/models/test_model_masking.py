@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import models_helpers as lib
-from cplanner_jax.configs.methods import KINDS
+from cplanner_jax.methods import KINDS
 from cplanner_jax.tokenize.layouts import TokenType
 
 A = 3 * lib.HORIZON

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import pytest
 
 import models_helpers as lib
-from cplanner_jax.configs.methods import KINDS
+from cplanner_jax.methods import KINDS
 
 WIDTH = 32  # the tiny encoder and decoder width
 

@@ -83,7 +83,7 @@ def test_baseline_heads_by_hand():
   assert summary.count(_params('paper', 'plant')['decoder']) == plant
 
 
-# The numbers `python -m cplanner_jax.models.summary` prints.
+# The numbers `python -m cplanner_jax.model_summary` prints.
 PAPER = {
     'consistency': (3_163_648, 36_840, 5_263_107, 8_463_595),
     'diffusion': (3_163_648, 36_840, 5_263_107, 8_463_595),
