@@ -2,8 +2,9 @@
 
 Pure functions of networks passed in as callables, `net(x_scaled [..., D],
 t_input [...]) -> [..., D]`; no module lives here, and nothing of the
-project is imported but the config defaults (`cplanner_jax/configs/
-generative.py`). Formulas: `docs/CONSISTENCY.md`.
+project is imported: the defaults are the dataclasses of `config.py`
+(`cplanner_jax/configs/generative.py` is built from them). Formulas:
+`docs/CONSISTENCY.md`.
 
 Entry points:
   consistency_function(net, x, t, schedule)   f(x, t), f(x, eps) = x;
