@@ -62,8 +62,8 @@ def test_the_evaluation_modules_import_one_another_without_a_circle():
     visit(module)
 
 
-def test_the_registry_imports_nothing_of_the_package_but_configs():
-  imported = _imports(PACKAGE / 'configs' / 'methods.py')
+def test_the_registry_imports_nothing_of_the_package():
+  imported = _imports(PACKAGE / 'methods.py')
   assert imported == set(), imported
 
 
