@@ -189,8 +189,11 @@ def get_config(kind: str = 'consistency',
   config.validation.chunk_size = 4
   # The kept best checkpoint minimises (or maximises) this summary entry:
   # 'CR', 'OR', 'PR', 'mAR', 'failure' (collision or off-road, %).
-  config.validation.best_metric = 'failure'
-  config.validation.best_mode = 'min'  # 'min' | 'max'
+  # mAR (arrival without failure) rewards safety and progress together;
+  # minimising 'failure' kept checkpoints that fail less by driving less
+  # (docs/results/validation_curves.md: PR 70 at the kept step).
+  config.validation.best_metric = 'mAR'
+  config.validation.best_mode = 'max'  # 'min' | 'max'
   evaluation = evaluate_config.get_config()
   config.validation.sim = evaluation.sim
   config.validation.metrics = evaluation.metrics

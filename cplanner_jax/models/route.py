@@ -18,7 +18,16 @@ writes its biases and mixtures of valid points into every position, and
 without the reset those would be mixed back into the valid points by the
 next layer, so a masked point would act like a (learned) pseudo-point.
 Pooling divides by the number of valid points (an all-masked route pools to
-zeros). Values at masked points therefore cannot change the output, and a
+zeros).
+
+Each point also gets a learned position embedding of unit scale. Without
+it a point at the ego's own pose embeds to the embedding's bias alone, a
+row that is constant across channels at initialisation (and close to it
+after), and the LayerNorm after it divides by that row's near-zero
+spread: under log replay route point 0 is always (0, 0, 0), and the
+gradient of `point_embedding`'s bias was 1e10 at initialisation and still
+the largest in the model after training, so clipping made every update
+mostly that term (docs/training_recipe.md, "Route embedding"). Values at masked points therefore cannot change the output, and a
 masked point is equivalent to an absent one.
 """
 
@@ -86,6 +95,8 @@ class RouteEncoder(nn.Module):
 
     s = nn.Dense(self.width, name='point_embedding')(
         jnp.where(mask, route, 0.0))
+    s = s + self.param('position_embedding', nn.initializers.normal(1.0),
+                       (num_points, self.width))
     s = jnp.where(mask, s, 0.0)  # the embedding's bias
     for i in range(self.num_layers):
       s = MixerLayer(self.token_hidden, self.channel_hidden,

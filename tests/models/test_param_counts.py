@@ -56,7 +56,7 @@ def test_encoder_and_route_encoder_by_hand():
   mixer = (_layer_norm(w) + _linear(p, tok) + _linear(tok, p) +
            _layer_norm(w) + _linear(w, ch) + _linear(ch, w))
   assert summary.count(params['route_encoder']['layer_0']) == mixer == 9_908
-  route = _linear(3, w) + 2 * mixer + _layer_norm(w) + _linear(w, d)
+  route = _linear(3, w) + p * w + 2 * mixer + _layer_norm(w) + _linear(w, d)
   assert summary.count(params['route_encoder']) == route
 
 
@@ -85,15 +85,15 @@ def test_baseline_heads_by_hand():
 
 # The numbers `python -m cplanner_jax.model_summary` prints.
 PAPER = {
-    'consistency': (3_163_648, 36_840, 5_263_107, 8_463_595),
-    'diffusion': (3_163_648, 36_840, 5_263_107, 8_463_595),
-    'mlp': (3_163_648, 36_840, 197_891, 3_398_379),
-    'plant': (3_163_648, 36_840, 46_147, 3_246_635),
+    'consistency': (3_163_648, 38_120, 5_263_107, 8_464_875),
+    'diffusion': (3_163_648, 38_120, 5_263_107, 8_464_875),
+    'mlp': (3_163_648, 38_120, 197_891, 3_399_659),
+    'plant': (3_163_648, 38_120, 46_147, 3_247_915),
 }
 SMALL = {
-    'consistency': (68_096, 24_360, 241_219, 333_675),
-    'mlp': (68_096, 24_360, 12_611, 105_067),
-    'plant': (68_096, 24_360, 21_571, 114_027),
+    'consistency': (68_096, 25_640, 241_219, 334_955),
+    'mlp': (68_096, 25_640, 12_611, 106_347),
+    'plant': (68_096, 25_640, 21_571, 115_307),
 }
 
 
