@@ -79,6 +79,13 @@ class PerturbationConfig:
       before the sample is taken, drawn uniformly in [0, this].
     drift_steps: steps the biased drift lasts (<= `frame_range[0]`: it
       starts that many frames before the drawn frame).
+    stall_probability: fraction of the perturbed samples whose drift is a
+      stall instead: the ego holds its pose for the `drift_steps` frames
+      while its log drives on, so it starts at rest behind the log and the
+      correction labels pull it away. The speed scale of a drift cannot
+      bring a moving ego to rest, and log replay never shows an ego at
+      rest where its log moves: the state in which a planner that copies
+      its own speed never starts again (docs/training_recipe.md, "Stalls").
   """
 
   probability: float = 0.0
@@ -88,11 +95,15 @@ class PerturbationConfig:
   max_speed_scale: float = 0.3
   max_correction_steps: int = 5
   drift_steps: int = 5
+  stall_probability: float = 0.0
 
   def __post_init__(self):
     if not 0.0 <= self.probability <= 1.0:
       raise ValueError(f'data.perturbation.probability={self.probability}: '
                        'expected in [0, 1]')
+    if not 0.0 <= self.stall_probability <= 1.0:
+      raise ValueError('data.perturbation.stall_probability='
+                       f'{self.stall_probability}: expected in [0, 1]')
     if self.max_correction_steps < 0:
       raise ValueError('data.perturbation.max_correction_steps must be >= 0')
     if self.drift_steps < 1:
@@ -377,10 +388,15 @@ def _perturbed_state(scenario: TrainingScenario, t0, rng,
   scale = jnp.stack([1.0 + u(k_speed, p.max_speed_scale), 1.0, 1.0])
   logged, _ = actions_lib.expert_action_targets(
       scenario.log_trajectory, sdc, t0 - m, m)  # [m, 3]
+  # Its own key (not a sixth split): with no stalls the drift draws what it
+  # drew before the option existed.
+  stalled = jax.random.uniform(jax.random.fold_in(rng, 1)) < (
+      p.stall_probability)
 
   def drift(state, i):
     del state
-    return _clip(logged[i] * scale + bias, space)
+    step = _clip(logged[i] * scale + bias, space)
+    return jnp.where(stalled, jnp.zeros_like(step), step)
 
   state = _drive(log_replay_state(scenario, t0 - m), m, drift)
   last = config.frame_range[1]

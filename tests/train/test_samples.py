@@ -164,6 +164,61 @@ def test_correction_labels_return_to_the_log_smoothly(batch):
   assert checked >= 4
 
 
+def test_a_stall_starts_at_rest_behind_the_log_and_is_pulled_on(batch):
+  """A stalled drift holds the ego's pose while its log drives on: the
+  sample (no correction steps) is at rest at the log's pose m frames
+  earlier, and its label moves it forward along the log."""
+  config = samples_lib.SampleConfig(
+      perturbation=samples_lib.PerturbationConfig(
+          probability=1.0, stall_probability=1.0, max_correction_steps=0))
+  m = config.perturbation.drift_steps
+  label = jax.jit(samples_lib.correction_targets, static_argnums=(3, 4))
+  pulled = 0
+  for b, t0, state in _perturbed_states(batch, config):
+    scenario = _scenario(batch, b)
+    log_sdc, sdc = _sdc_log(scenario)
+    assert int(state.timestep) == t0
+    ego = jax.tree.map(lambda a: a[sdc, t0], state.sim_trajectory)
+    np.testing.assert_allclose([ego.x, ego.y, ego.yaw],
+                               [log_sdc.x[t0 - m], log_sdc.y[t0 - m],
+                                log_sdc.yaw[t0 - m]], atol=1e-4)
+    assert np.hypot(ego.vel_x, ego.vel_y) < 1e-3
+    logged_ahead = np.hypot(log_sdc.x[t0] - log_sdc.x[t0 - m],
+                            log_sdc.y[t0] - log_sdc.y[t0 - m])
+    step = np.asarray(label(ego, _sdc_log_jnp(scenario), t0, SPACE,
+                            config.correction_steps))[0]
+    assert _within_ranges(step[None]), step
+    if logged_ahead > 0.5:  # the log moved on: the label goes after it
+      assert step[0] > 0.05, (step, logged_ahead)
+      pulled += 1
+  assert pulled >= 4
+
+
+def test_no_stalls_leave_the_perturbation_as_it_was(batch):
+  """stall_probability 0 reaches the pose the perturbation reached before
+  the option existed (values from the commit before it: scenario 0, frame
+  30, key 4), and stall_probability 1 does not."""
+  scenario = _scenario(batch, 0)
+  sdc = int(np.argmax(np.asarray(scenario.object_metadata.is_sdc)))
+  fn = jax.jit(samples_lib._perturbed_state, static_argnums=3)
+
+  def pose(stall_probability):
+    config = samples_lib.SampleConfig(
+        perturbation=samples_lib.PerturbationConfig(
+            probability=1.0, stall_probability=stall_probability))
+    state = fn(scenario, jnp.int32(30), jax.random.PRNGKey(4), config)
+    t = int(state.timestep)
+    return t, [float(np.asarray(getattr(state.sim_trajectory, f))[sdc, t])
+               for f in ('x', 'y', 'yaw')]
+
+  t, before = pose(0.0)
+  assert t == 35
+  np.testing.assert_allclose(
+      before, [2248.91650390625, 2199.301025390625, -0.6867907047271729],
+      rtol=1e-6)
+  assert not np.allclose(pose(1.0)[1], before, atol=1e-3)
+
+
 def _sdc_log_jnp(scenario):
   sdc = jnp.argmax(scenario.object_metadata.is_sdc)
   return jax.tree.map(lambda a: jnp.asarray(a)[sdc], scenario.log_trajectory)
