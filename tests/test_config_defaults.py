@@ -184,11 +184,9 @@ def test_built_configs_hold_the_owners_defaults(kind, size):
   assert config.validation.sim.to_dict() == protocol
   assert config.policy.steps == methods.get(kind).default_steps
   assert config.policy.num_candidates == planning.PolicyConfig().num_candidates
-  # The samples the trainer draws: SampleConfig's defaults, perturbation
-  # and its stalls on.
+  # The samples the trainer draws: SampleConfig's defaults, perturbation on.
   assert trainer_lib.sample_config(config) == samples_lib.SampleConfig(
-      perturbation=samples_lib.PerturbationConfig(probability=0.5,
-                                                  stall_probability=0.25))
+      perturbation=samples_lib.PerturbationConfig(probability=0.5))
   assert actions_lib.ActionSpace.from_config(config.planner.action) == (
       actions_lib.ActionSpace())
 

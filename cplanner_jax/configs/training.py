@@ -119,11 +119,11 @@ def get_config(kind: str = 'consistency',
   # The bounds (m over drift_steps, rad, speed scale) are
   # `PerturbationConfig`'s; the dataclass is off (probability 0) unless a
   # config turns it on, as this one does.
-  # A quarter of the perturbed samples are stalls (the ego held at rest
-  # while its log drives on): without them a planner that stops never
-  # starts again (docs/training_recipe.md, "Stalls").
+  # Stalls (`stall_probability`: the ego held at rest while its log drives
+  # on) stay off: at 0.25 they did not help the one run measured
+  # (docs/training_recipe.md, "Stalls").
   config.data.perturbation = config_files.config_dict_from(
-      samples_lib.PerturbationConfig(probability=0.5, stall_probability=0.25))
+      samples_lib.PerturbationConfig(probability=0.5))
   # Closed-loop aggregation (DAgger-style): the first `frames` of each
   # scenario's frames are states the trained policy reaches after
   # `rollout_steps` steps from the log, in the graph (0: off; it costs about
