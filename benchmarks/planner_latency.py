@@ -129,7 +129,8 @@ def breakdown(size: str, batch: int, observation, tokenizer, runs: int
   budgeted = token_budget.apply_token_budget(observation, e.max_tokens,
                                              tokenizer)
   embed = SceneEncoder(num_layers=0, width=e.width, num_heads=e.num_heads,
-                       ffn_width=e.ffn_width, num_types=e.num_types)
+                       ffn_width=e.ffn_width, dropout=e.dropout,
+                       num_types=e.num_types, max_tokens=e.max_tokens)
   layer = EncoderLayer(e.width, e.num_heads, e.ffn_width, e.dropout)
   attention = flax.linen.MultiHeadDotProductAttention(
       num_heads=e.num_heads, qkv_features=e.width, out_features=e.width)

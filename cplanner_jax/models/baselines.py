@@ -32,12 +32,13 @@ class MLPHead(nn.Module):
 
   Attributes:
     horizon: H.
-    hidden_width, num_layers: the hidden Dense-GELU layers.
+    hidden_width, num_layers: the hidden Dense-GELU layers
+      (`cplanner_jax/configs/planner.py`'s `mlp` section).
   """
 
-  horizon: int = 1
-  hidden_width: int = 256
-  num_layers: int = 2
+  horizon: int
+  hidden_width: int
+  num_layers: int
 
   @nn.compact
   def __call__(self, cls: jax.Array, route_feature: jax.Array) -> jax.Array:
@@ -80,11 +81,12 @@ class PlanTHead(nn.Module):
   Attributes:
     action_space: horizon H and the normalisation ranges (the GRU's input
       is the raw waypoint, so it denormalises its own outputs).
-    gru_width: the GRU's hidden size.
+    gru_width: the GRU's hidden size (`cplanner_jax/configs/planner.py`'s
+      `plant.gru_width`).
   """
 
-  action_space: actions_lib.ActionSpace = actions_lib.ActionSpace()
-  gru_width: int = 64
+  action_space: actions_lib.ActionSpace
+  gru_width: int
 
   @nn.compact
   def __call__(self, cls: jax.Array, route_feature: jax.Array) -> jax.Array:

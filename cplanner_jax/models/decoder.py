@@ -131,15 +131,19 @@ class DiTDecoder(nn.Module):
     horizon: H, action steps (A = 3 H values).
     num_blocks, width (D), num_heads, mlp_width: the DiT blocks.
     freq_dim, max_period: the sinusoidal time embedding.
+
+  Every attribute is required: the sizes are `cplanner_jax/configs/
+  planner.py`'s `decoder` section, the horizon its `action.horizon`
+  (`make_planner` passes them).
   """
 
-  horizon: int = 1
-  num_blocks: int = 3
-  width: int = 256
-  num_heads: int = 4
-  mlp_width: int = 1024
-  freq_dim: int = 256
-  max_period: float = 10000.0
+  horizon: int
+  num_blocks: int
+  width: int
+  num_heads: int
+  mlp_width: int
+  freq_dim: int
+  max_period: float
 
   @nn.compact
   def __call__(self, x_scaled: jax.Array, t_input: jax.Array,

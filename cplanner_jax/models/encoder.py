@@ -75,15 +75,18 @@ class SceneEncoder(nn.Module):
       [0, num_types); masked tokens are read as type 0).
     max_tokens: the token budget (`token_budget.py`), applied by
       `Planner.encode` before this module runs; -1 keeps every slot.
+
+  Every attribute is required: the values are `cplanner_jax/configs/
+  planner.py`'s `encoder` section (`make_planner` passes them).
   """
 
-  num_layers: int = 4
-  width: int = 256
-  num_heads: int = 4
-  ffn_width: int = 1024
-  dropout: float = 0.1
-  num_types: int = 8
-  max_tokens: int = -1
+  num_layers: int
+  width: int
+  num_heads: int
+  ffn_width: int
+  dropout: float
+  num_types: int
+  max_tokens: int
 
   @nn.compact
   def __call__(self, tokens: jax.Array, types: jax.Array, mask: jax.Array,

@@ -73,14 +73,17 @@ class Planner(nn.Module):
     action_space: horizon and normalisation (`actions.ActionSpace`).
     tokenizer: the layout of the observations (the token budget reads
       token positions in metres).
+
+  `make_planner` builds it from a planner config: no attribute has a
+  default, so no size or setting is written here a second time.
   """
 
   kind: str
   encoder: SceneEncoder
   route_encoder: RouteEncoder
   decoder: nn.Module
-  action_space: actions_lib.ActionSpace = actions_lib.ActionSpace()
-  tokenizer: TokenizerConfig = TokenizerConfig()
+  action_space: actions_lib.ActionSpace
+  tokenizer: TokenizerConfig
 
   def encode(self, observation: Observation,
              deterministic: bool = True) -> SceneEncoding:

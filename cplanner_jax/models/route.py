@@ -1,11 +1,11 @@
 """Route encoder: MLP-Mixer layers over S_route, pooled to one feature.
 
 S_route is `[..., P, 3]` (P = 20 points of (x, y, yaw), `tokenize/route.py`).
-Each point is embedded to the channel width W (64), then every layer does
+Each point is embedded to the channel width W, then every layer does
 (MLP-Mixer, LayerNorm before each MLP)
 
-    S = S + MLP_tok(LN(S)^T)^T    # mixes the P points, hidden 32
-    S = S + MLP_ch(LN(S))         # mixes the W channels, hidden 64
+    S = S + MLP_tok(LN(S)^T)^T    # mixes the P points, hidden token_hidden
+    S = S + MLP_ch(LN(S))         # mixes the W channels, hidden channel_hidden
 
 and the result is LayerNorm-ed, mean-pooled over the valid points and
 projected to the decoder width D.
@@ -69,7 +69,8 @@ class MixerLayer(nn.Module):
 class RouteEncoder(nn.Module):
   """S_route -> route feature.
 
-  Attributes:
+  Attributes (the sizes are `cplanner_jax/configs/planner.py`'s `route`
+  section; `out_width` is its `decoder.width`):
     num_layers: Mixer layers.
     width: channel width W of the points.
     token_hidden: hidden width of the token-mixing MLP.
@@ -77,11 +78,11 @@ class RouteEncoder(nn.Module):
     out_width: D, the width of the returned feature.
   """
 
-  num_layers: int = 2
-  width: int = 64
-  token_hidden: int = 32
-  channel_hidden: int = 64
-  out_width: int = 256
+  num_layers: int
+  width: int
+  token_hidden: int
+  channel_hidden: int
+  out_width: int
 
   @nn.compact
   def __call__(self, route: jax.Array, route_mask: jax.Array) -> jax.Array:

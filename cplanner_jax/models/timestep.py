@@ -14,8 +14,8 @@ import jax
 import jax.numpy as jnp
 
 
-def sinusoidal_embedding(t_input: jax.Array, dim: int = 256,
-                         max_period: float = 10000.0) -> jax.Array:
+def sinusoidal_embedding(t_input: jax.Array, dim: int,
+                         max_period: float) -> jax.Array:
   """`[...] -> [..., dim]`: `[cos(t w_k), sin(t w_k)]` for k < dim // 2.
 
   `w_k = max_period^(-k / (dim // 2))`, from 1 down to about 1/max_period,
@@ -38,13 +38,16 @@ class TimestepEmbedding(nn.Module):
 
   Attributes:
     width: D.
-    freq_dim: d_freq, the sinusoidal embedding's size (256).
-    max_period: its longest period (10000).
+    freq_dim: d_freq, the sinusoidal embedding's size.
+    max_period: its longest period.
+
+  The decoder passes its own (`cplanner_jax/configs/planner.py`'s
+  `decoder` section).
   """
 
-  width: int = 256
-  freq_dim: int = 256
-  max_period: float = 10000.0
+  width: int
+  freq_dim: int
+  max_period: float
 
   @nn.compact
   def __call__(self, t_input: jax.Array) -> jax.Array:

@@ -1,6 +1,7 @@
 """The planner config: sizes, the re-export, `make_planner`'s checks, and
 the summary script."""
 
+import dataclasses
 import json
 import pathlib
 
@@ -8,6 +9,7 @@ import jax
 import pytest
 
 from cplanner_jax import config_files
+from cplanner_jax import models
 from cplanner_jax.configs import planner as planner_config
 from cplanner_jax.models import ActionSpace
 from cplanner_jax.models import example_observation
@@ -35,6 +37,45 @@ def test_repository_file_re_exports_the_package_config(size, monkeypatch):
   monkeypatch.chdir(ROOT)
   loaded = config_files.load(ROOT / 'configs' / 'planner.py', size)
   assert loaded.to_dict() == planner_config.get_config(size).to_dict()
+
+
+# The modules whose attributes are the planner config's sizes.
+SIZED_MODULES = (models.SceneEncoder, models.RouteEncoder, models.DiTDecoder,
+                 models.TimestepEmbedding, models.MLPHead, models.PlanTHead,
+                 models.Planner)
+
+
+@pytest.mark.parametrize('module', SIZED_MODULES, ids=lambda m: m.__name__)
+def test_modules_take_every_size_from_the_config(module):
+  # `cplanner_jax/configs/planner.py` owns the sizes: a module default would
+  # be a second copy of a number (Flax's own `parent` and `name` aside).
+  defaulted = [f.name for f in dataclasses.fields(module)
+               if f.name not in ('parent', 'name') and (
+                   f.default is not dataclasses.MISSING or
+                   f.default_factory is not dataclasses.MISSING)]
+  assert defaulted == []
+
+
+@pytest.mark.parametrize('kind', planner_config.KINDS)
+@pytest.mark.parametrize('size', planner_config.SIZES)
+def test_make_planner_passes_every_size_of_the_config(size, kind):
+  config = planner_config.get_config(size)
+  config.kind = kind
+  planner = make_planner(config)
+  for module, section in ((planner.encoder, config.encoder),
+                          (planner.route_encoder, config.route)):
+    assert {k: getattr(module, k) for k in section} == section.to_dict()
+  assert planner.route_encoder.out_width == config.decoder.width
+  if kind in ('consistency', 'diffusion'):
+    assert {k: getattr(planner.decoder, k) for k in config.decoder} == (
+        config.decoder.to_dict())
+  elif kind == 'mlp':
+    assert {k: getattr(planner.decoder, k) for k in config.mlp} == (
+        config.mlp.to_dict())
+  else:
+    assert planner.decoder.gru_width == config.plant.gru_width
+    assert planner.decoder.action_space == planner.action_space
+  assert planner.action_space == ActionSpace.from_config(config.action)
 
 
 def test_unknown_size_and_kind_are_errors():

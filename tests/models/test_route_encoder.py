@@ -7,11 +7,17 @@ import numpy as np
 import optax
 import pytest
 
+from cplanner_jax.configs import planner as planner_config
 from cplanner_jax.models import route as route_lib
 
 
 def _gradient_norm(route, mask, seed):
-  encoder = route_lib.RouteEncoder(out_width=32)
+  # The paper size's route encoder (the one trained), projected to 32.
+  sizes = planner_config.get_config('paper').route
+  encoder = route_lib.RouteEncoder(
+      num_layers=sizes.num_layers, width=sizes.width,
+      token_hidden=sizes.token_hidden, channel_hidden=sizes.channel_hidden,
+      out_width=32)
   params = encoder.init(jax.random.PRNGKey(seed), route, mask)['params']
   target = jax.random.normal(jax.random.PRNGKey(seed + 1), (route.shape[0], 32))
 
