@@ -179,11 +179,15 @@ def training_scenarios(scenarios, tokenizer: tokenize.TokenizerConfig
   return jax.tree.map(lambda *leaves: np.stack(leaves), *examples)
 
 
-def held_out_config(config: ml_collections.ConfigDict, frames: int
-                    ) -> samples_lib.SampleConfig:
-  """The checkpoint's sample config, `frames` a scenario, unperturbed."""
+def held_out_config(config: ml_collections.ConfigDict, planner,
+                    frames: int) -> samples_lib.SampleConfig:
+  """The checkpoint's sample config (its `data` section, with the loaded
+  `planner`'s tokenizer and action space), `frames` a scenario,
+  unperturbed."""
   return dataclasses.replace(
-      trainer_lib.sample_config(config), frames_per_scenario=frames,
+      trainer_lib.sample_config(config.data, planner.tokenizer,
+                                planner.action_space),
+      frames_per_scenario=frames,
       perturbation=samples_lib.PerturbationConfig())
 
 
@@ -344,7 +348,7 @@ def diagnose(path: str, scenarios: list, args) -> dict:
   learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
       'name': planner.kind, 'checkpoint': path, 'steps': None,
       'num_candidates': 1}))
-  sample_config = held_out_config(config, args.frames_per_scenario)
+  sample_config = held_out_config(config, planner, args.frames_per_scenario)
   gen_config = checkpoint_lib.generative_config(config)
   batch = training_scenarios(scenarios, sample_config.tokenizer)
   key = jax.random.key(args.seed)

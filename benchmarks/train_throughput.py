@@ -32,7 +32,7 @@ from benchmarks._results import write_results  # noqa: E402
 
 from benchmarks.planner_latency import matmul_rate  # noqa: E402
 
-from cplanner_jax import config_files, tokenize  # noqa: E402
+from cplanner_jax import config_files  # noqa: E402
 from cplanner_jax.models.summary import compiled_flops  # noqa: E402
 from cplanner_jax.scenarios import generate  # noqa: E402
 from cplanner_jax.train import dataset as dataset_lib  # noqa: E402
@@ -69,10 +69,9 @@ def main():
   for name in args.configs.split(','):
     config = config_files.load(name)
     config.batch_size = args.batch
-    tokenizer = tokenize.TokenizerConfig.from_config(config.tokenizer)
-    if pool is None:
-      pool = _scenarios(args.batch, tokenizer)
     run = trainer_lib.Trainer(config, '/tmp/cplanner_train_throughput')
+    if pool is None:
+      pool = _scenarios(args.batch, run.tokenizer)
     state = trainer_lib.sharding.replicate(run.init_state(), run.mesh)
     batch = run.global_batch(pool)
     flops = compiled_flops(run.step_fn, state, batch, None)

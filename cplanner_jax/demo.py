@@ -88,8 +88,8 @@ def latency_table(checkpoint: pathlib.Path, runs: int = 20) -> list[dict]:
   from cplanner_jax.sim import env  # pylint: disable=g-import-not-at-top
   from cplanner_jax.sim.config import PROTOCOL  # pylint: disable=g-import-not-at-top
 
-  _, _, train_config = checkpoint_lib.load_planner(checkpoint)
-  tokenizer = tokenize.TokenizerConfig.from_config(train_config.tokenizer)
+  loaded, _, train_config = checkpoint_lib.load_planner(checkpoint)
+  tokenizer = loaded.tokenizer
   generative_config = checkpoint_lib.generative_config(train_config)
   scenario, _ = generate.generate_one('cruise', 'validation', 0, 0,
                                       generate.load_config())

@@ -36,6 +36,7 @@ from cplanner_jax.sim import config as sim_config
 from cplanner_jax.tokenize import TokenizerConfig
 from cplanner_jax.train import samples as samples_lib
 from cplanner_jax.train import trainer as trainer_lib
+from tests.train import train_helpers
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CONFIG_SOURCES = sorted((ROOT / 'cplanner_jax' / 'configs').glob('*.py'))
@@ -185,7 +186,7 @@ def test_built_configs_hold_the_owners_defaults(kind, size):
   assert config.policy.steps == methods.get(kind).default_steps
   assert config.policy.num_candidates == planning.PolicyConfig().num_candidates
   # The samples the trainer draws: SampleConfig's defaults, perturbation on.
-  assert trainer_lib.sample_config(config) == samples_lib.SampleConfig(
+  assert train_helpers.sample_config(config) == samples_lib.SampleConfig(
       perturbation=samples_lib.PerturbationConfig(probability=0.5))
   assert actions_lib.ActionSpace.from_config(config.planner.action) == (
       actions_lib.ActionSpace())
@@ -291,7 +292,7 @@ def test_sample_config_round_trips(config):
   built.data.perturbation = config_files.config_dict_from(config.perturbation)
   built.data.aggregation = config_files.config_dict_from(config.aggregation)
   built.planner.action = planner_config.action_config(config.action_space)
-  assert trainer_lib.sample_config(built) == config
+  assert train_helpers.sample_config(built) == config
 
 
 @pytest.mark.parametrize('space', [

@@ -92,12 +92,15 @@ class Evaluator:
 
   @classmethod
   def from_config(cls, config: ml_collections.ConfigDict, policy: Callable,
-                  **kwargs) -> 'Evaluator':
-    """From a config's `sim`, `metrics`, `chunk_size` and `seed` fields
-    (`configs/evaluate.py`'s, or a training config's `validation`);
-    `kwargs` go to the constructor (and override `chunk_size`)."""
+                  *, sim_config: SimConfig, **kwargs) -> 'Evaluator':
+    """From a config's `metrics`, `chunk_size` and `seed` fields
+    (`configs/evaluate.py`'s, or a training config's `validation`) and its
+    `sim` section as the entry point converted it (`sim_config`, once:
+    the entry point reads it before the evaluator exists, for the policy's
+    dynamics); `kwargs` go to the constructor (and override
+    `chunk_size`)."""
     kwargs.setdefault('chunk_size', int(config.chunk_size))
-    return cls(sim_config_from(config.sim.to_dict()), policy,
+    return cls(sim_config, policy,
                exact_offroad=bool(config.metrics.exact_offroad),
                thresholds=tuple(config.metrics.arrival_thresholds),
                seed=int(config.seed), **kwargs)
@@ -238,7 +241,8 @@ def evaluate(config: ml_collections.ConfigDict,
 
   label = config.policy.label or name
   evaluator = Evaluator.from_config(
-      config, loaded.policy, tokenizer=loaded.tokenizer, label=label,
+      config, loaded.policy, sim_config=sim_config,
+      tokenizer=loaded.tokenizer, label=label,
       chunk_size=min(int(config.chunk_size), batch_size // mesh.size),
       mesh=mesh, save_plans=bool(config.save_trajectories))
   params = (None if loaded.params is None else

@@ -83,7 +83,7 @@ def load_learned_policy(policy_config: ml_collections.ConfigDict
   return LoadedPolicy(
       policy=planning.make_policy(planner, generative_config, sampler),
       params=params,
-      tokenizer=TokenizerConfig.from_config(train_config.tokenizer))
+      tokenizer=planner.tokenizer)
 
 
 def load_policy(policy_config: ml_collections.ConfigDict,

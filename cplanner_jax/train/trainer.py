@@ -51,6 +51,7 @@ from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.models import example_observation, make_planner
 from cplanner_jax.planning import policy as policy_lib
 from cplanner_jax.planning import checkpoint as ckpt
+from cplanner_jax.sim.config import sim_config_from
 from cplanner_jax.train import action_statistics
 from cplanner_jax.train import dataset as dataset_lib
 from cplanner_jax.train import first_run
@@ -172,19 +173,23 @@ def ema_decay_at(config: ml_collections.ConfigDict,
   return jnp.minimum(decay, (1.0 + step) / (10.0 + step))
 
 
-def sample_config(config: ml_collections.ConfigDict
+def sample_config(data: ml_collections.ConfigDict,
+                  tokenizer: tokenize.TokenizerConfig,
+                  action_space: actions_lib.ActionSpace
                   ) -> samples_lib.SampleConfig:
-  """The samples of `config.data`. Fields an older config.json lacks
-  (`aggregation`, `correction_steps`, `perturbation.drift_steps`) take the
-  dataclasses' defaults: aggregation off, and with perturbation off (those
-  configs' `probability` 0) the samples are the log replay's, key for key."""
-  data = config.data
+  """The samples of a config's `data` section, tokenized by `tokenizer`
+  and encoded in `action_space` (the config's `tokenizer` and
+  `planner.action`, converted by the caller). Fields an older config.json
+  lacks (`aggregation`, `correction_steps`, `perturbation.drift_steps`)
+  take the dataclasses' defaults: aggregation off, and with perturbation
+  off (those configs' `probability` 0) the samples are the log replay's,
+  key for key."""
   aggregation = data.get('aggregation')
   return samples_lib.SampleConfig(
       frames_per_scenario=int(data.frames_per_scenario),
       frame_range=tuple(int(f) for f in data.frame_range),
-      tokenizer=tokenize.TokenizerConfig.from_config(config.tokenizer),
-      action_space=actions_lib.ActionSpace.from_config(config.planner.action),
+      tokenizer=tokenizer,
+      action_space=action_space,
       perturbation=samples_lib.PerturbationConfig(
           **data.perturbation.to_dict()),
       aggregation=samples_lib.AggregationConfig(
@@ -263,22 +268,32 @@ def with_teacher_actions(config: ml_collections.ConfigDict,
 
 
 class Trainer:
-  """The pieces of one run (built once; `train` drives them)."""
+  """The pieces of one run (built once; `train` drives them).
+
+  The config's sections become the library's dataclasses here, once, and
+  go down typed: `tokenizer` (`config.tokenizer`), `padding`
+  (`config.data`), `action_space` (`config.planner.action`, as the planner
+  holds it), `samples` (`config.data` with those two) and `generative`.
+  The action encoding is the one part that changes after the start: a
+  distilled student takes its teacher's, and `prepare_data` fits the
+  standardisation on the training data (`_set_config` rebuilds what
+  depends on it).
+  """
 
   def __init__(self, config: ml_collections.ConfigDict, workdir):
     check_config(config)
-    self.config = config
     self.workdir = pathlib.Path(workdir)
     self.tokenizer = tokenize.TokenizerConfig.from_config(config.tokenizer)
-    self.planner = make_planner(config.planner, self.tokenizer)
+    self.padding = datatypes.PaddingConfig.from_section(config.data)
     self.generative = ckpt.generative_config(config)
-    self.samples = sample_config(config)
     self.num_steps = int(config.num_train_steps)
     self.schedule = learning_rate_schedule(config, self.num_steps)
     self.optimizer = make_optimizer(config, self.schedule)
     self.mesh = sharding.make_mesh()
     self.teacher = None
-    if distills(config):
+    if not distills(config):
+      self._set_config(config)
+    else:
       if not config.teacher_checkpoint:
         raise ValueError("loss='distill' needs config.teacher_checkpoint "
                          '(a trained diffusion_planner workdir)')
@@ -289,15 +304,34 @@ class Trainer:
                          f'{config.teacher_checkpoint!r} holds a '
                          f'{teacher.kind!r} planner; distillation needs a '
                          'diffusion one')
-      config = with_teacher_actions(config, teacher_config)
-      self.config = config
-      self.planner = make_planner(config.planner, self.tokenizer)
-      self.samples = sample_config(config)
-      if config.init_from_teacher:
+      self._set_config(with_teacher_actions(config, teacher_config))
+      if self.config.init_from_teacher:
         _check_student_fits(self.planner, self.generative, teacher,
                             teacher_params, teacher_config, self.tokenizer)
       self.teacher = (teacher, sharding.replicate(teacher_params, self.mesh))
     self.step_fn = self._make_step()
+
+  def _set_config(self, config: ml_collections.ConfigDict) -> None:
+    """`config` and the pieces that depend on its action encoding."""
+    self.config = config
+    self.planner = make_planner(config.planner, self.tokenizer)
+    self.action_space = self.planner.action_space
+    self.samples = sample_config(config.data, self.tokenizer,
+                                 self.action_space)
+
+  def prepare_data(self) -> dataset_lib.ScenarioDatasetBuilder:
+    """The training dataset (`prepare_dataset`), with the action
+    standardisation fitted on it (`action_statistics.fit_config`) unless
+    the run distils (a student keeps its teacher's encoding): from then on
+    the planner, the samples and the step encode actions with the fitted
+    statistics, and `config` holds them (for the workdir's config.json)."""
+    builder = prepare_dataset(self.config.data, self.tokenizer, self.padding)
+    if not distills(self.config):
+      fitted = action_statistics.fit_config(self.config, builder)
+      if fitted is not self.config:
+        self._set_config(fitted)
+        self.step_fn = self._make_step()
+    return builder
 
   # -- state --------------------------------------------------------------
 
@@ -396,10 +430,12 @@ class Trainer:
         num_candidates=int(self.config.policy.num_candidates))
 
   def make_validation(self):
-    """`fn(ema_params) -> summary` (`validation.make_validation`)."""
-    return validation_lib.make_validation(self.config, self.planner,
-                                          self.generative,
-                                          self.policy_config())
+    """`fn(ema_params) -> summary` (`validation.make_validation`) on
+    `config.validation`, its scenarios read with `padding`."""
+    validation = self.config.validation
+    return validation_lib.make_validation(
+        validation, sim_config_from(validation.sim.to_dict()), self.padding,
+        self.planner, self.generative, self.policy_config())
 
 
 # -- the loop -------------------------------------------------------------
@@ -461,14 +497,16 @@ def save_state(checkpoints: ocp.CheckpointManager, step: int,
       ema=ocp.args.StandardSave(state.ema_params)))
 
 
-def prepare_dataset(config: ml_collections.ConfigDict
+def prepare_dataset(data: ml_collections.ConfigDict,
+                    tokenizer: tokenize.TokenizerConfig,
+                    padding: datatypes.PaddingConfig
                     ) -> dataset_lib.ScenarioDatasetBuilder:
-  """The training dataset, built by process 0 if absent."""
-  data = config.data
+  """The training dataset of a config's `data` section (`tfds_dir`,
+  `train_path`, `record_format`), tokenized by `tokenizer` and padded to
+  `padding`; built by process 0 if absent."""
   kwargs = dict(
       data_dir=str(data.tfds_dir), sources={'train': str(data.train_path)},
-      tokenizer=tokenize.TokenizerConfig.from_config(config.tokenizer),
-      padding=datatypes.PaddingConfig.from_section(data),
+      tokenizer=tokenizer, padding=padding,
       record_format=data.record_format)
   if _is_main():
     builder = dataset_lib.prepare(**kwargs)
@@ -480,17 +518,18 @@ def prepare_dataset(config: ml_collections.ConfigDict
 
 
 def check_resumed_encoding(workdir: pathlib.Path,
-                           config: ml_collections.ConfigDict) -> None:
+                           ours: actions_lib.ActionSpace) -> None:
   """Raises ValueError, naming the fields, if `workdir` holds checkpoints
-  trained with another action encoding than `config`'s (e.g. a run begun
-  before standardisation, resumed with today's defaults)."""
+  trained with another action encoding than `ours` (this run's
+  `config.planner.action`; e.g. a run begun before standardisation,
+  resumed with today's defaults)."""
   previous = workdir / ckpt.CONFIG_FILE
   kept = workdir / ckpt.CHECKPOINTS
   if not (previous.exists() and kept.is_dir() and any(kept.iterdir())):
     return
+  # The workdir's own config.json: a file of its own, read here.
   theirs = actions_lib.ActionSpace.from_config(ml_collections.ConfigDict(
       json.loads(previous.read_text())).planner.action)
-  ours = actions_lib.ActionSpace.from_config(config.planner.action)
   if theirs != ours:
     raise ValueError(
         f'{workdir}: its checkpoints were trained with the action encoding '
@@ -509,13 +548,11 @@ def train(config: ml_collections.ConfigDict, workdir) -> dict:
   """
   check_config(config)
   first_run.ensure_data(config)
-  builder = prepare_dataset(config)
-  if not distills(config):  # a student takes its teacher's encoding
-    config = action_statistics.fit_config(config, builder)
   trainer = Trainer(config, workdir)
+  builder = trainer.prepare_data()
   config = trainer.config
   workdir = trainer.workdir
-  check_resumed_encoding(workdir, config)
+  check_resumed_encoding(workdir, trainer.action_space)
   if _is_main():
     ckpt.save_config(workdir, config)
   per_process = config.batch_size // jax.process_count()

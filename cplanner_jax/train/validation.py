@@ -26,6 +26,7 @@ from cplanner_jax.data import reader
 from cplanner_jax.models import Planner
 from cplanner_jax.planning import policy as policy_lib
 from cplanner_jax.scenarios import generate as generate_lib
+from cplanner_jax.sim.config import SimConfig
 
 
 def _split_files(spec: str) -> set[str]:
@@ -91,40 +92,42 @@ def check_selection(config: ml_collections.ConfigDict) -> None:
             'docstring has the command)')
 
 
-def load_validation(config: ml_collections.ConfigDict,
+def load_validation(validation: ml_collections.ConfigDict,
+                    padding: datatypes.PaddingConfig,
                     tokenizer: tokenize.TokenizerConfig):
   """(scenarios [V], statics [V]) of the fixed validation shard: the first
-  `config.validation.num_scenarios` of `config.validation.path`."""
-  cfg = config.validation
-  padding = datatypes.PaddingConfig.from_section(config.data)
+  `validation.num_scenarios` of `validation.path` (a training config's
+  `validation` section), padded to `padding` (its `data` section's)."""
   scenarios = []
-  for scenario in reader.read_scenarios(cfg.path, padding=padding,
+  for scenario in reader.read_scenarios(validation.path, padding=padding,
                                         skip_bad=True):
     scenarios.append(scenario)
-    if len(scenarios) == cfg.num_scenarios:
+    if len(scenarios) == validation.num_scenarios:
       break
   if not scenarios:
-    raise FileNotFoundError(f'config.validation.path={cfg.path!r}: no '
-                            'scenario was read')
+    raise FileNotFoundError(f'config.validation.path={validation.path!r}: '
+                            'no scenario was read')
   batch = datatypes.stack_scenarios(scenarios)
   datatypes.check_scenario(batch)
   statics = tokenize.build_static_batch(batch, tokenizer)
   return batch, statics
 
 
-def make_validation(config: ml_collections.ConfigDict, planner: Planner,
+def make_validation(validation: ml_collections.ConfigDict,
+                    sim_config: SimConfig, padding: datatypes.PaddingConfig,
+                    planner: Planner,
                     generative_config: generative.GenerativeConfig,
                     sampler: policy_lib.PolicyConfig
                     ) -> Callable[[Any], dict]:
   """`fn(ema_params) -> summary` (the evaluator's summary dict) of the
   planner sampled as `sampler` on the validation shard (`load_validation`),
-  scored with `config.validation`'s `sim`, `metrics`, `chunk_size` and
+  in the closed loop of `sim_config` (`validation.sim`, converted by the
+  trainer) and scored with `validation`'s `metrics`, `chunk_size` and
   `seed`; `ema_params` replicated over the trainer's mesh."""
   evaluator = evaluation.Evaluator.from_config(
-      config.validation,
-      policy_lib.make_policy(planner, generative_config, sampler),
-      tokenizer=planner.tokenizer, label='validation')
-  scenarios, statics = load_validation(config, planner.tokenizer)
+      validation, policy_lib.make_policy(planner, generative_config, sampler),
+      sim_config=sim_config, tokenizer=planner.tokenizer, label='validation')
+  scenarios, statics = load_validation(validation, padding, planner.tokenizer)
   scenarios, statics = jax.device_put((scenarios, statics),
                                       jax.local_devices()[0])
 

@@ -8,6 +8,7 @@ import jax
 import numpy as np
 import pytest
 
+from cplanner_jax import tokenize
 from cplanner_jax.data import datatypes
 from cplanner_jax.data import reader
 from cplanner_jax.models import actions
@@ -35,7 +36,10 @@ def _steps_from_the_records(config):
 
 
 def test_the_statistics_are_the_training_splits(train_config):
-  builder = trainer.prepare_dataset(train_config)
+  builder = trainer.prepare_dataset(
+      train_config.data,
+      tokenize.TokenizerConfig.from_config(train_config.tokenizer),
+      datatypes.PaddingConfig.from_section(train_config.data))
   assert train_config.planner.action.standardize
   assert train_config.planner.action.mean is None
   fitted = action_statistics.fit_config(train_config, builder)
@@ -74,8 +78,10 @@ def test_a_run_does_not_resume_under_another_action_encoding(train_config,
   fitted.planner.action.mean = (0.1, 0.0, 0.0)
   fitted.planner.action.std = (0.2, 0.01, 0.1)
   checkpoint.save_config(tmp_path, fitted)
-  trainer.check_resumed_encoding(tmp_path, train_config)  # no checkpoint
+  ours = actions.ActionSpace.from_config(train_config.planner.action)
+  theirs = actions.ActionSpace.from_config(fitted.planner.action)
+  trainer.check_resumed_encoding(tmp_path, ours)  # no checkpoint
   (tmp_path / checkpoint.CHECKPOINTS / '1').mkdir(parents=True)
-  trainer.check_resumed_encoding(tmp_path, fitted)  # the same encoding
+  trainer.check_resumed_encoding(tmp_path, theirs)  # the same encoding
   with pytest.raises(ValueError, match='config.planner.action'):
-    trainer.check_resumed_encoding(tmp_path, train_config)
+    trainer.check_resumed_encoding(tmp_path, ours)

@@ -24,7 +24,9 @@ from tests.train import train_helpers
 
 
 def _builder(config):
-  return trainer.prepare_dataset(config)
+  return trainer.prepare_dataset(
+      config.data, tokenize.TokenizerConfig.from_config(config.tokenizer),
+      datatypes.PaddingConfig.from_section(config.data))
 
 
 def test_builder_round_trips_a_generated_shard(train_config):
@@ -143,7 +145,7 @@ def test_in_graph_tokens_equal_the_tokenizer_at_the_same_frames(
   batch = jax.tree.map(lambda *a: np.stack(a), *stored)
   # Log replay (perturbation off): tests/train/test_samples.py checks the
   # states off the log.
-  config = dataclasses_replace(trainer.sample_config(train_config),
+  config = dataclasses_replace(train_helpers.sample_config(train_config),
                                frames_per_scenario=3,
                                perturbation=samples_lib.PerturbationConfig())
   samples = jax.jit(samples_lib.make_samples, static_argnums=2)(

@@ -22,7 +22,8 @@ def test_a_few_steps_lower_the_loss(kind, train_config, tmp_path):
   # OneCycle lasts 4 steps, after which the rate is about 0).
   train_config.num_train_steps = STEPS
   run = trainer.Trainer(train_config, tmp_path)
-  builder = trainer.prepare_dataset(train_config)
+  builder = trainer.prepare_dataset(train_config.data, run.tokenizer,
+                                    run.padding)
   batch = run.global_batch(next(loader_lib.make_loader(
       builder, 'train', batch_size=train_config.batch_size, seed=0)))
   # The samples are the same for every kind (one compile, then the

@@ -109,7 +109,7 @@ def test_a_config_from_before_the_recipe_keeps_its_samples():
   del legacy['validation']['reported_paths']
   legacy['data']['perturbation']['probability'] = 0.0
   config = ml_collections.ConfigDict(legacy)
-  samples = trainer_lib.sample_config(config)
+  samples = train_helpers.sample_config(config)
   assert samples.perturbation.probability == 0.0
   assert samples.aggregation.frames == 0
   validation_lib.check_selection(config)
@@ -124,7 +124,7 @@ def test_the_committed_checkpoints_were_trained_by_the_recipe(name):
   root = pathlib.Path(__file__).resolve().parents[2]
   config = ml_collections.ConfigDict(json.loads(
       (root / 'checkpoints' / name / 'config.json').read_text()))
-  assert trainer_lib.sample_config(config).perturbation.probability > 0
+  assert train_helpers.sample_config(config).perturbation.probability > 0
   assert config.validation.path == training.SELECTION_PATH
   validation_lib.check_selection(config)
 

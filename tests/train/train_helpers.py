@@ -9,6 +9,9 @@ import sys
 import numpy as np
 
 from cplanner_jax.configs import training
+from cplanner_jax.models import actions
+from cplanner_jax.tokenize import TokenizerConfig
+from cplanner_jax.train import trainer
 
 NUM_SCENARIOS = 12
 
@@ -36,6 +39,14 @@ if jax.process_index() == 0:
   json.dump({'loss': last.get('loss'), 'devices': jax.device_count()},
             open(workdir + '/result.json', 'w'))
 '''
+
+
+def sample_config(config):
+  """The samples of a training config, its `tokenizer` and
+  `planner.action` converted as `Trainer.__init__` converts them."""
+  return trainer.sample_config(
+      config.data, TokenizerConfig.from_config(config.tokenizer),
+      actions.ActionSpace.from_config(config.planner.action))
 
 
 def tiny_config(train_path: str, tfds_dir: str, kind: str = 'consistency'):
