@@ -226,6 +226,20 @@ def test_below_configs_nothing_reads_a_config_module():
   assert out.stdout.strip() == '[]'
 
 
+def test_importing_the_configs_loads_no_training_machinery():
+  # A config is read by every command (and by `config_files.load`): it
+  # must not pull in the trainer's dataset and checkpoint libraries.
+  # TensorFlow is not installed here, so TFDS, grain and orbax (which the
+  # trainer imports) are what an eager import would show.
+  code = ('import sys\n'
+          'import cplanner_jax.configs.training\n'
+          'heavy = {"tensorflow", "tensorflow_datasets", "grain", "orbax"}\n'
+          'print(sorted(heavy & {m.split(".")[0] for m in sys.modules}))\n')
+  out = subprocess.run([sys.executable, '-c', code], check=True,
+                       capture_output=True, text=True, cwd=ROOT)
+  assert out.stdout.strip() == '[]'
+
+
 @pytest.mark.parametrize('config', [
     sim_config.PROTOCOL,
     sim_config.SimConfig(environment='waymax', agents='log',

@@ -5,8 +5,26 @@
 Data flows `dataset` (TFDS builder over reader paths) -> `loader` (grain)
 -> `samples` (frames tokenized inside the jitted step) -> `losses` ->
 `trainer` (optimiser, EMA, checkpoints, closed-loop validation).
+
+`train`, `TrainingDivergedError` and `load_planner` are read from their
+modules when first used: the training configs import `first_run` and
+`samples` from this package, and an eager import of the trainer here would
+load TFDS, grain and orbax with every config.
 """
 
-from cplanner_jax.planning.checkpoint import load_planner
-from cplanner_jax.train.trainer import TrainingDivergedError
-from cplanner_jax.train.trainer import train
+import importlib
+
+# Name -> the module that defines it.
+_LAZY = {
+    'TrainingDivergedError': 'cplanner_jax.train.trainer',
+    'load_planner': 'cplanner_jax.planning.checkpoint',
+    'train': 'cplanner_jax.train.trainer',
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+  if name in _LAZY:
+    return getattr(importlib.import_module(_LAZY[name]), name)
+  raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -39,7 +39,7 @@ one jump), and the H targets chain those steps from the sample's pose.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import chex
 import jax
@@ -56,7 +56,11 @@ from cplanner_jax.sim.dynamics import base as dynamics_base
 from cplanner_jax.sim.state import SimulatorState
 from cplanner_jax.tokenize.config import TokenizerConfig
 from cplanner_jax.tokenize.tokens import Observation
-from cplanner_jax.train.dataset import TrainingScenario
+
+if TYPE_CHECKING:
+  # For the annotations only: `dataset` loads TFDS, and the training
+  # configs import this module for `SampleConfig`'s defaults.
+  from cplanner_jax.train.dataset import TrainingScenario
 
 
 @dataclasses.dataclass(frozen=True)
