@@ -107,6 +107,32 @@ def test_trajectories_saved(evaluated, records):
                                atol=1e-3)
 
 
+def test_an_evaluation_converts_sim_and_padding_once(records, tmp_path,
+                                                     monkeypatch):
+  # `evaluate` converts `config.sim` before the evaluator exists (the
+  # policy needs its dynamics); the evaluator takes that SimConfig.
+  from cplanner_jax.evaluation import evaluator as evaluator_lib  # pylint: disable=g-import-not-at-top
+  calls = []
+  sim_config_from = evaluator_lib.sim_config_from
+  from_section = datatypes.PaddingConfig.from_section.__func__
+
+  def counted_sim(section):
+    calls.append('sim')
+    return sim_config_from(section)
+
+  def counted_padding(cls, section):
+    calls.append('padding')
+    return from_section(cls, section)
+
+  monkeypatch.setattr(evaluator_lib, 'sim_config_from', counted_sim)
+  monkeypatch.setattr(datatypes.PaddingConfig, 'from_section',
+                      classmethod(counted_padding))
+  path, _ = records
+  evaluation.evaluate(_config(tmp_path, path, **{
+      'sim.agents': 'log', 'policy.name': 'expert'}))
+  assert sorted(calls) == ['padding', 'sim']
+
+
 def test_table_shape():
   agg = {'count': 3, 'OR': 1.0, 'CR': 2.0, 'PR': 93.5, 'mAR': 50.0}
   # pylint: disable-next=protected-access
