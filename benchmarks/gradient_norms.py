@@ -70,11 +70,13 @@ def main(argv=None) -> None:
   config = demo.get_config(args.kind)
   config.seed = args.seed
   trainer = trainer_lib.Trainer(config, '/dev/null')
+  # As `train` does: the dataset, and the action standardisation fitted
+  # on it, before the parameters.
+  builder = trainer.prepare_data()
   if args.checkpoint:
     _, params, _ = ckpt.load_planner(args.checkpoint, '--checkpoint')
   else:
     params = trainer.init_state().params
-  builder = trainer_lib.prepare_dataset(config)
   loader = loader_lib.make_loader(builder, 'train',
                                   batch_size=int(config.batch_size),
                                   seed=args.seed)
