@@ -26,7 +26,7 @@ import sys
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
-from benchmarks._results import write_results  # noqa: E402
+from benchmarks._results import read_jsonl, write_results  # noqa: E402
 
 RATES = ('OR', 'CR', 'failure', 'mAR')
 COLUMNS = ('OR', 'CR', 'PR', 'mAR', 'failure')
@@ -38,13 +38,7 @@ def _validation_rows(workdir: pathlib.Path) -> list[dict]:
     raise SystemExit(f'{path}: no such file (is {workdir} a training '
                      'workdir?)')
   rows = []
-  for number, line in enumerate(path.read_text().splitlines(), 1):
-    if not line.strip():
-      continue
-    try:
-      row = json.loads(line)
-    except json.JSONDecodeError as e:
-      raise SystemExit(f'{path}:{number}: not JSON ({e})') from e
+  for number, row in read_jsonl(path):
     if row.get('kind') == 'validation':
       missing = [c for c in COLUMNS if c not in row]
       if missing:
