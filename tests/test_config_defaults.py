@@ -221,9 +221,7 @@ def test_below_configs_nothing_reads_a_config_module():
           ', cplanner_jax.train, cplanner_jax.visualize\n'
           'print(sorted(m for m in sys.modules\n'
           '             if m.startswith("cplanner_jax.configs")))\n')
-  out = subprocess.run([sys.executable, '-c', code], check=True,
-                       capture_output=True, text=True, cwd=ROOT)
-  assert out.stdout.strip() == '[]'
+  assert _printed_by(code) == '[]'
 
 
 def test_importing_the_configs_loads_no_training_machinery():
@@ -235,9 +233,14 @@ def test_importing_the_configs_loads_no_training_machinery():
           'import cplanner_jax.configs.training\n'
           'heavy = {"tensorflow", "tensorflow_datasets", "grain", "orbax"}\n'
           'print(sorted(heavy & {m.split(".")[0] for m in sys.modules}))\n')
+  assert _printed_by(code) == '[]'
+
+
+def _printed_by(code: str) -> str:
+  """What `code` prints in a fresh interpreter (imports start clean)."""
   out = subprocess.run([sys.executable, '-c', code], check=True,
                        capture_output=True, text=True, cwd=ROOT)
-  assert out.stdout.strip() == '[]'
+  return out.stdout.strip()
 
 
 @pytest.mark.parametrize('config', [

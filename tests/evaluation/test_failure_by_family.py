@@ -1,24 +1,16 @@
 """`benchmarks/failure_by_family.py` counts an evaluation's episodes per
 generated family (loaded from its path: benchmarks/ is not a package)."""
 
-import importlib.util
 import json
-import pathlib
-import sys
 
 import pytest
 
-_PATH = (pathlib.Path(__file__).resolve().parents[2] / 'benchmarks' /
-         'failure_by_family.py')
+from tests.benchmark_helpers import load_benchmark
 
 
 @pytest.fixture(scope='module')
 def tool():
-  spec = importlib.util.spec_from_file_location('failure_by_family', _PATH)
-  module = importlib.util.module_from_spec(spec)
-  sys.modules[spec.name] = module
-  spec.loader.exec_module(module)
-  return module
+  return load_benchmark('failure_by_family')
 
 
 def _write(tmp_path, rows):

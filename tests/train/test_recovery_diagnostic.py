@@ -5,10 +5,6 @@ is not a package). No trained checkpoint: synthetic policies whose answers
 are known, and the sample builder's offset on a random scenario.
 """
 
-import importlib.util
-import pathlib
-import sys
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -20,18 +16,12 @@ from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.sim.dynamics import base as dynamics_base
 from cplanner_jax.train import dataset as dataset_lib
 from cplanner_jax.train import samples as samples_lib
-
-_PATH = (pathlib.Path(__file__).resolve().parents[2] / 'benchmarks' /
-         'recovery_diagnostic.py')
+from tests.benchmark_helpers import load_benchmark
 
 
 @pytest.fixture(scope='module')
 def diagnostic():
-  spec = importlib.util.spec_from_file_location('recovery_diagnostic', _PATH)
-  module = importlib.util.module_from_spec(spec)
-  sys.modules[spec.name] = module
-  spec.loader.exec_module(module)
-  return module
+  return load_benchmark('recovery_diagnostic')
 
 
 def test_slope_of_a_policy_that_steers_back_half_the_offset(diagnostic):
