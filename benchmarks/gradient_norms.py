@@ -69,6 +69,9 @@ def main(argv=None) -> None:
 
   config = demo.get_config(args.kind)
   config.seed = args.seed
+  # The gradient of log-replay and perturbed samples: an aggregated one
+  # would first need a rollout of the planner being measured.
+  config.data.aggregation.frames = 0
   trainer = trainer_lib.Trainer(config, '/dev/null')
   # As `train` does: the dataset, and the action standardisation fitted
   # on it, before the parameters.

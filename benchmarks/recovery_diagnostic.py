@@ -182,13 +182,14 @@ def training_scenarios(scenarios, tokenizer: tokenize.TokenizerConfig
 def held_out_config(config: ml_collections.ConfigDict, planner,
                     frames: int) -> samples_lib.SampleConfig:
   """The checkpoint's sample config (its `data` section, with the loaded
-  `planner`'s tokenizer and action space), `frames` a scenario,
-  unperturbed."""
+  `planner`'s tokenizer and action space), `frames` a scenario, on the
+  log: unperturbed and not aggregated."""
   return dataclasses.replace(
       trainer_lib.sample_config(config.data, planner.tokenizer,
                                 planner.action_space),
       frames_per_scenario=frames,
-      perturbation=samples_lib.PerturbationConfig())
+      perturbation=samples_lib.PerturbationConfig(),
+      aggregation=samples_lib.AggregationConfig())
 
 
 def _chunks(size: int, chunk: int):

@@ -185,9 +185,11 @@ def test_built_configs_hold_the_owners_defaults(kind, size):
   assert config.validation.sim.to_dict() == protocol
   assert config.policy.steps == methods.get(kind).default_steps
   assert config.policy.num_candidates == planning.PolicyConfig().num_candidates
-  # The samples the trainer draws: SampleConfig's defaults, perturbation on.
+  # The samples the trainer draws: SampleConfig's defaults, perturbation
+  # and aggregation on.
   assert train_helpers.sample_config(config) == samples_lib.SampleConfig(
-      perturbation=samples_lib.PerturbationConfig(probability=0.5))
+      perturbation=samples_lib.PerturbationConfig(probability=0.5),
+      aggregation=samples_lib.AggregationConfig(frames=1))
   assert actions_lib.ActionSpace.from_config(config.planner.action) == (
       actions_lib.ActionSpace())
 
@@ -291,7 +293,8 @@ def test_padding_round_trips(config):
 
 @pytest.mark.parametrize('config', [
     samples_lib.SampleConfig(
-        perturbation=samples_lib.PerturbationConfig(probability=0.5)),
+        perturbation=samples_lib.PerturbationConfig(probability=0.5),
+        aggregation=samples_lib.AggregationConfig(frames=1)),
     samples_lib.SampleConfig(
         frames_per_scenario=4, frame_range=(12, 80), correction_steps=3,
         perturbation=samples_lib.PerturbationConfig(

@@ -18,6 +18,8 @@ OneCycleLR stays available: `--config.optimizer.schedule=onecycle
 --config.optimizer.weight_decay=0`).
 """
 
+import dataclasses
+
 import ml_collections
 
 from cplanner_jax import config_files
@@ -126,11 +128,16 @@ def get_config(kind: str = 'consistency',
       samples_lib.PerturbationConfig(probability=0.5))
   # Closed-loop aggregation (DAgger-style): the first `frames` of each
   # scenario's frames are states the trained policy reaches after
-  # `rollout_steps` steps from the log, in the graph (0: off; it costs about
-  # rollout_steps planner calls per aggregated frame).
-  # `AggregationConfig`'s fields; params 'ema' | 'current'.
+  # `rollout_steps` steps from the log, in the graph, labelled with the
+  # expert's way back. On by default, one frame per scenario: it is the
+  # lever that made results stop depending on the seed (docs/results/
+  # aggregation.md: MLP OR 7.6 -> 0.3, CR 13.1 -> 6.4 over three training
+  # seeds), at about rollout_steps planner calls per aggregated frame
+  # (2-3x the step time of the small planner). `AggregationConfig`'s
+  # fields, off (frames 0) unless a config turns it on; params 'ema' |
+  # 'current'.
   config.data.aggregation = config_files.config_dict_from(
-      samples.aggregation)
+      dataclasses.replace(samples.aggregation, frames=1))
 
   # Clipping, then AdamW (trainer.make_optimizer), on a linear warm-up
   # then a cosine to `final_fraction` of the peak (schedule

@@ -170,3 +170,17 @@ def test_reaction_needs_two_standard_errors(diagnostic):
   assert diagnostic.reaction(fit(0.25, 0.1), expert) == 'drifts on'
   # Significant but below MIN_REACTION of the expert's slope: no reaction.
   assert diagnostic.reaction(fit(0.001, 0.0001), expert) == 'none'
+
+
+def test_held_out_states_are_on_the_log_for_a_trained_recipe(diagnostic):
+  # A workdir of the default recipe (perturbed starts and aggregation on):
+  # the diagnostic's samples are still the log's own states.
+  import types  # pylint: disable=g-import-not-at-top
+  from cplanner_jax.configs import demo  # pylint: disable=g-import-not-at-top
+  config = demo.get_config()
+  planner = types.SimpleNamespace(tokenizer=tokenize.TokenizerConfig(),
+                                  action_space=actions_lib.ActionSpace())
+  samples = diagnostic.held_out_config(config, planner, frames=3)
+  assert samples.frames_per_scenario == 3
+  assert samples.perturbation == samples_lib.PerturbationConfig()
+  assert samples.aggregation.frames == 0

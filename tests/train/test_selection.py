@@ -117,14 +117,16 @@ def test_a_config_from_before_the_recipe_keeps_its_samples():
 
 @pytest.mark.parametrize('name', ['demo', 'demo_mlp'])
 def test_the_committed_checkpoints_were_trained_by_the_recipe(name):
-  """Perturbed starts on, selected on the held-out split, never on a
-  reported one."""
+  """Perturbed starts and aggregation on, selected on the held-out split,
+  never on a reported one."""
   import pathlib  # pylint: disable=g-import-not-at-top
   import ml_collections  # pylint: disable=g-import-not-at-top
   root = pathlib.Path(__file__).resolve().parents[2]
   config = ml_collections.ConfigDict(json.loads(
       (root / 'checkpoints' / name / 'config.json').read_text()))
-  assert train_helpers.sample_config(config).perturbation.probability > 0
+  samples = train_helpers.sample_config(config)
+  assert samples.perturbation.probability > 0
+  assert samples.aggregation.frames > 0
   assert config.validation.path == training.SELECTION_PATH
   validation_lib.check_selection(config)
 
@@ -132,8 +134,8 @@ def test_the_committed_checkpoints_were_trained_by_the_recipe(name):
 @pytest.mark.parametrize('kind', ['consistency', 'diffusion', 'mlp', 'plant'])
 def test_demo_and_cpu_budgets_share_the_recipes_data(kind):
   """Both budgets: several thousand training scenarios, batches of at
-  least 64 scenarios, perturbed starts on, selection on the held-out
-  split; the CPU budget runs longer than the demo."""
+  least 64 scenarios, perturbed starts and aggregation on, selection on
+  the held-out split; the CPU budget runs longer than the demo."""
   from cplanner_jax.configs import cpu, demo  # pylint: disable=g-import-not-at-top
   demo_config, cpu_config = demo.get_config(kind), cpu.get_config(kind)
   for config in (demo_config, cpu_config):
@@ -142,6 +144,7 @@ def test_demo_and_cpu_budgets_share_the_recipes_data(kind):
     assert demo.TRAIN_SCENARIOS >= 2000
     assert config.batch_size >= 64
     assert config.data.perturbation.probability > 0
+    assert train_helpers.sample_config(config).aggregation.frames > 0
     assert config.validation.path == training.SELECTION_PATH
     assert config.validation.num_scenarios >= 200
     assert config.num_train_steps % config.eval_every == 0

@@ -54,6 +54,10 @@ def tiny_config(train_path: str, tfds_dir: str, kind: str = 'consistency'):
   config.data.train_path = train_path
   config.data.tfds_dir = tfds_dir
   config.data.frames_per_scenario = 2
+  # Log replay and perturbed starts only: aggregation (on by default) would
+  # compile a closed-loop rollout into every trainer test's step;
+  # tests/train/test_samples.py trains with it.
+  config.data.aggregation.frames = 0
   config.data.read_threads = 1
   config.validation.path = train_path
   config.validation.num_scenarios = 2
