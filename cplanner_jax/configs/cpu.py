@@ -1,5 +1,5 @@
-"""The CPU budget of the reproduction table: each method trained in at most
-25 minutes on 2 CPU cores.
+"""A longer CPU budget: each method trained in at most 25 minutes on 2 CPU
+cores.
 
     python -m cplanner_jax.train --config configs/cpu.py --workdir runs/cpu_consistency
     python -m cplanner_jax.train --config configs/cpu.py:diffusion \
@@ -7,18 +7,22 @@
 
 The demo's planner, data and selection split (`configs/demo.py`: the small
 planner, batches of 64 scenarios x 1 frame from 4,000 generated training
-scenarios, checkpoints selected on the 200-scenario selection split), run
-for longer: STEPS steps (twice the demo's), validated every quarter of
-the run. One step count for every method, so that the table compares
-methods at one budget. Not yet timed end to end: the demo's 1,200 steps are
-the measured reference (`docs/training.md`); time the first 100 steps of a
-method (the progress bar's samples/s) before a full table, and lower
-`num_train_steps` for every method alike if it would pass 25 minutes.
+scenarios, every sample aggregated, half perturbed, checkpoints selected
+on the 200-scenario selection split), run for longer: STEPS steps, validated
+every quarter of the run. One step count for every method, so that a table
+compares methods at one budget.
+
+STEPS is sized from the demo's measured run, not timed end to end: the
+consistency demo's 1,200 steps took 958 s with aggregation beside a test
+run, so 1,600 steps take about 21-22 minutes. The reproduction table
+(`docs/results/reproduction.md`) is trained at the demo budget, which is
+within the same 25 minutes; its curves flatten by step 900-1,200
+(`docs/results/aggregation.md`).
 """
 
 from cplanner_jax.configs import demo
 
-STEPS = 2400
+STEPS = 1600
 
 
 def get_config(kind: str = 'consistency'):

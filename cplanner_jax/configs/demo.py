@@ -17,12 +17,15 @@ what
 write; later runs find them there.
 
 The 'small' planner (2 encoder layers of width 64, 2 DiT blocks of width 64)
-with the paper's consistency loss and schedule, sized to train within 15
-minutes on 2 CPU cores (about 10, so that three training seeds fit in half
-an hour). Its own budget: `num_train_steps` steps of `batch_size` scenarios
-x `data.frames_per_scenario` frames from TRAIN_SCENARIOS generated training
-scenarios, half of the samples perturbed off the log with the expert's way
-back (`training.py`'s `data.perturbation`). Checkpoints are selected on the
+with the paper's consistency loss and schedule, sized to train in about
+15 minutes on 2 CPU cores (958 s measured for the consistency planner
+beside a test run; 547-887 s before aggregation). Its own budget:
+`num_train_steps` steps of `batch_size` scenarios x
+`data.frames_per_scenario` frames from TRAIN_SCENARIOS generated training
+scenarios, every sample a state the planner reached itself in 5 steps from
+the log (`training.py`'s `data.aggregation`), half of them also perturbed
+off the log, labelled with the expert's way back
+(`data.perturbation`). Checkpoints are selected on the
 200-scenario selection split of validation seed 100 (`training.py`), never
 on the validation seed 0 that `make demo` and the reproduction table
 report. `demo.get_config('mlp')` (or 'plant', 'diffusion') trains a

@@ -306,14 +306,16 @@ def test_bad_sample_configs_name_the_field(changes, field):
 
 
 @pytest.mark.slow
-def test_the_trainer_aggregates_with_its_own_policy(batch, tmp_path):
-  """The jitted step rolls the planner being trained out (EMA weights) for
-  the aggregated frames, and trains on them."""
+@pytest.mark.parametrize('kind', ['consistency', 'diffusion'])
+def test_the_trainer_aggregates_with_its_own_policy(batch, tmp_path, kind):
+  """The jitted step rolls the planner being trained out (EMA weights,
+  its own sampler: one step, or DPM-Solver for diffusion) for the
+  aggregated frames, and trains on them."""
   from cplanner_jax import sharding  # pylint: disable=g-import-not-at-top
   from cplanner_jax.train import trainer as trainer_lib  # pylint: disable=g-import-not-at-top
   from tests.train import train_helpers  # pylint: disable=g-import-not-at-top
   config = train_helpers.tiny_config(str(tmp_path / 'none*'),
-                                     str(tmp_path / 'tfds'))
+                                     str(tmp_path / 'tfds'), kind)
   config.batch_size = 2
   config.validation.num_scenarios = 0
   config.data.aggregation.frames = 1
