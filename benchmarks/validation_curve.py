@@ -64,6 +64,13 @@ def change_standard_error(p1: float, p2: float, n: int) -> float:
                            + max(b * (1 - b), 0.0) / n)
 
 
+def is_flat(change: float, standard_error: float) -> bool:
+  """The issue's rule for one rate: its change below its standard error.
+  A rate that did not move at all is flat too, even at 0 or 100 % where the
+  binomial error is 0 (the float tolerance absorbs the JSON's rounding)."""
+  return abs(change) < standard_error or abs(change) < 1e-9
+
+
 def curve(workdir: pathlib.Path) -> dict:
   rows = _validation_rows(workdir)
   n = _num_scenarios(workdir)
@@ -79,7 +86,7 @@ def curve(workdir: pathlib.Path) -> dict:
   last = points[-1] if len(points) > 1 else None
   flattened = None
   if last is not None:
-    flattened = all(abs(last['change'][c]) < last['change_se'][c]
+    flattened = all(is_flat(last['change'][c], last['change_se'][c])
                     for c in RATES)
   best = {c: max(points, key=lambda p: p[c])['step'] if c in ('PR', 'mAR')
           else min(points, key=lambda p: p[c])['step'] for c in COLUMNS}
