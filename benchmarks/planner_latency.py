@@ -113,14 +113,16 @@ def interleaved_ms(fns: dict, runs: int) -> dict:
           for name, t in times.items()}
 
 
-def breakdown(size: str, batch: int, observation, tokenizer, runs: int
-              ) -> dict:
+def breakdown(size: str, batch: int, observation, tokenizer, runs: int,
+              max_tokens: int = -1) -> dict:
   """The step's own parts at one (size, batch), timed interleaved: encode
   (in groups, as the planner runs it, and the whole batch at once), the
   token budget, the embedding, one encoder layer and its attention (at once
   and in groups), the route encoder, one decoder call (one-step
-  consistency, one candidate). Untrained weights."""
+  consistency, one candidate), with the token budget `max_tokens` (as the
+  table's rows). Untrained weights."""
   config = planner_config.get_config(size)
+  config.encoder.max_tokens = max_tokens
   planner = make_planner(config, tokenizer)
   params = jax.jit(planner.init)(jax.random.key(0),
                                  example_observation((1,)))['params']
@@ -174,6 +176,7 @@ def breakdown(size: str, batch: int, observation, tokenizer, runs: int
   times = interleaved_ms({n: (jax.jit(f), fa) for n, (f, fa) in fns.items()},
                          runs)
   return {'model': size, 'batch': batch, 'group': group,
+          'max_tokens': max_tokens,
           'num_layers': e.num_layers, 'runs': runs,
           'load_average': os.getloadavg()[0],
           'parts': {n: {'min_ms': round(t[0], 3), 'median_ms': round(t[1], 3)}
@@ -247,7 +250,7 @@ def main():
           SAMPLERS[int(i)] for i in args.samplers.split(',')]
       if args.breakdown:
         breakdowns.append(breakdown(size, batch, observation, tokenizer,
-                                    args.runs))
+                                    args.runs, args.max_tokens))
       for label, kind, policy_config, calls in samplers:
         config = planner_config.get_config(size)
         config.kind = kind
