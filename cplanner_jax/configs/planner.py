@@ -114,4 +114,10 @@ def action_config(space: actions_lib.ActionSpace
   config.standardize = True
   config.mean = space.mean  # (dx, dy, dyaw), fitted
   config.std = space.std  # (dx, dy, dyaw), fitted
+  # Dimensions encoded through sigma_data asinh(. / sigma_data) after the
+  # standardisation, e.g. ('dy',): the off-log correction labels put dy at
+  # 12-16 sigma_data, which EDM's L2 loss does not survive
+  # (docs/results/diffusion_diagnosis.md). Off by default: not yet measured
+  # in closed loop. A config.json without the field: none.
+  config.compand = space.compand
   return config

@@ -25,6 +25,16 @@ because it needs nothing but the action itself at every call site (the
 samples, the policy, PlanT's waypoint GRU) and treats every learned method
 alike. An action space without statistics (a config.json written before
 them, an untrained planner) is the range map alone, bit for bit as before.
+
+Companding (`compand`, off by default): the statistics are those of the
+logged steps, but the recipe's off-log samples are labelled with the
+expert's correction, and a 1 m lateral offset corrected over 10 steps is a
+dy of ~13 standardised units (logged dy: std 0.5). EDM's L2 loss is then
+made of dy's tails (docs/results/diffusion_diagnosis.md). A companded
+dimension is encoded as SIGMA_DATA asinh(s / SIGMA_DATA) of its
+standardised value s: the identity to first order near 0 (the logged
+steps keep their resolution), logarithmic beyond (a correction of 13 is
+about 2). Decoding applies the inverse (sinh) before the standardisation's.
 """
 
 from __future__ import annotations
@@ -64,6 +74,8 @@ class ActionSpace:
     mean, std: per-dimension mean and std of the range-normalised expert
       steps over the training data (None: no standardisation). Every
       horizon step shares them.
+    compand: names (of `NAMES`) of the dimensions encoded through
+      SIGMA_DATA asinh(. / SIGMA_DATA) after the standardisation; () = none.
   """
 
   horizon: int = 1
@@ -71,8 +83,13 @@ class ActionSpace:
   high: tuple[float, float, float] = (6.0, 0.35, 0.15)
   mean: tuple[float, float, float] | None = None
   std: tuple[float, float, float] | None = None
+  compand: tuple[str, ...] = ()
 
   def __post_init__(self):
+    if (not all(name in NAMES for name in self.compand) or
+        len(set(self.compand)) != len(self.compand)):
+      raise ValueError(f'action.compand={self.compand}: expected distinct '
+                       f'names among {NAMES}')
     if self.horizon < 1:
       raise ValueError(f'action.horizon must be >= 1, got {self.horizon}')
     if len(self.low) != ACTION_DIM or len(self.high) != ACTION_DIM:
@@ -118,7 +135,9 @@ class ActionSpace:
                tuple(float(v) for v in config[name]) for name in stats}
     return cls(horizon=int(config['horizon']),
                low=tuple(float(ranges[n][0]) for n in NAMES),
-               high=tuple(float(ranges[n][1]) for n in NAMES), **stats)
+               high=tuple(float(ranges[n][1]) for n in NAMES),
+               compand=tuple(str(n) for n in (config.get('compand') or ())),
+               **stats)
 
 
 def _affine(space: ActionSpace):
@@ -133,20 +152,34 @@ def _standardization(space: ActionSpace):
           np.asarray(space.std, np.float32) / np.float32(SIGMA_DATA))
 
 
+def _companded(space: ActionSpace) -> np.ndarray:
+  """`[3]` bool: the dimensions `space.compand` names."""
+  return np.array([name in space.compand for name in NAMES])
+
+
 def standardize(normalized: jax.Array, space: ActionSpace) -> jax.Array:
   """Range-normalised `[..., 3]` -> the model's encoding `[..., 3]`: mean 0
   and std SIGMA_DATA per dimension over the training data (unchanged for a
-  space without statistics)."""
-  normalized = jnp.asarray(normalized, jnp.float32)
-  if not space.standardized:
-    return normalized
-  mean, scale = _standardization(space)
-  return (normalized - mean) / scale
+  space without statistics), then the `compand`ed dimensions through
+  SIGMA_DATA asinh(. / SIGMA_DATA)."""
+  encoded = jnp.asarray(normalized, jnp.float32)
+  if space.standardized:
+    mean, scale = _standardization(space)
+    encoded = (encoded - mean) / scale
+  if space.compand:
+    encoded = jnp.where(_companded(space),
+                        SIGMA_DATA * jnp.arcsinh(encoded / SIGMA_DATA),
+                        encoded)
+  return encoded
 
 
 def unstandardize(encoded: jax.Array, space: ActionSpace) -> jax.Array:
-  """The inverse of `standardize` (up to float32 rounding)."""
+  """The inverse of `standardize` (up to float32 rounding; a companded
+  value beyond ~44 decodes to +-inf, which `denormalize` clips)."""
   encoded = jnp.asarray(encoded, jnp.float32)
+  if space.compand:
+    encoded = jnp.where(_companded(space),
+                        SIGMA_DATA * jnp.sinh(encoded / SIGMA_DATA), encoded)
   if not space.standardized:
     return encoded
   mean, scale = _standardization(space)

@@ -264,6 +264,7 @@ def with_teacher_actions(config: ml_collections.ConfigDict,
   for name in ('mean', 'std'):
     value = theirs.get(name, None)
     config.planner.action[name] = None if value is None else tuple(value)
+  config.planner.action.compand = tuple(theirs.get('compand', None) or ())
   return config
 
 
@@ -534,7 +535,8 @@ def check_resumed_encoding(workdir: pathlib.Path,
     raise ValueError(
         f'{workdir}: its checkpoints were trained with the action encoding '
         f'{theirs} ({previous}), this config gives {ours}; resume with '
-        'the same config.planner.action (standardize, mean, std), or '
+        'the same config.planner.action (standardize, mean, std, '
+        'compand), or '
         'train in a new workdir')
 
 

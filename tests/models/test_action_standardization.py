@@ -129,3 +129,92 @@ def test_the_committed_checkpoints_carry_their_fitted_statistics():
     assert space != RANGES, name
     assert len(action['mean']) == 3 and len(action['std']) == 3, name
     assert all(s > 0 for s in action['std']), name
+
+
+# -- companding (`ActionSpace.compand`) ------------------------------------
+
+COMPANDED = actions.ActionSpace(mean=MEAN, std=STD, compand=('dy',))
+
+
+def test_compand_keeps_logged_steps_and_compresses_corrections():
+  plain = np.asarray(actions.normalize(_raw(STEPS), SPACE))
+  companded = np.asarray(actions.normalize(_raw(STEPS), COMPANDED))
+  # dx and dyaw are untouched, bit for bit.
+  np.testing.assert_array_equal(companded[:, [0, 2]], plain[:, [0, 2]])
+  # dy = 0.5 asinh(s / 0.5) of the standardised s: close to s on the log.
+  np.testing.assert_allclose(
+      companded[:, 1], actions.SIGMA_DATA * np.arcsinh(
+          plain[:, 1] / actions.SIGMA_DATA), rtol=1e-5, atol=1e-6)
+  # The logged dy keeps most of its spread (Gaussian at std 0.5: 0.80 of
+  # it; asinh bends from about one sigma_data on).
+  assert 0.75 < companded[:, 1].std() / plain[:, 1].std() < 0.85
+  # A correction of 0.1 m a step (1 m over 10 steps) is ~13 standardised
+  # units of the logged dy's spread; companded it is ~2.
+  step = np.array([[1.0, 0.1, 0.0]], np.float32)
+  assert 9 < float(actions.normalize(step, SPACE)[0, 1]) < 15
+  assert 1.5 < float(actions.normalize(step, COMPANDED)[0, 1]) < 2.5
+
+
+def test_compand_round_trips():
+  encoded = RNG.normal(0, 3, (1000, 3)).astype(np.float32)
+  back = actions.normalize(
+      actions.denormalize(encoded, COMPANDED, clip=False), COMPANDED)
+  np.testing.assert_allclose(back, encoded, rtol=1e-4, atol=1e-5)
+  low, high = np.array(RANGES.low), np.array(RANGES.high)
+  raw = RNG.uniform(low, high, (1000, 3)).astype(np.float32)
+  np.testing.assert_allclose(
+      actions.denormalize(actions.normalize(raw, COMPANDED), COMPANDED), raw,
+      atol=2e-6)
+  # Far beyond the ranges sinh overflows to inf, which decoding clips.
+  out = np.asarray(actions.denormalize(np.full((1, 3), 60.0, np.float32),
+                                       COMPANDED))
+  assert np.all(np.isfinite(out)) and out[0, 1] == np.float32(high[1])
+
+
+def test_compand_without_statistics_and_off_by_default():
+  ranges_only = actions.ActionSpace(compand=('dy', 'dyaw'))
+  x = RNG.normal(0, 0.3, (100, 3)).astype(np.float32)
+  out = np.asarray(actions.standardize(x, ranges_only))
+  np.testing.assert_array_equal(out[:, 0], x[:, 0])
+  np.testing.assert_allclose(out[:, 1:], actions.SIGMA_DATA * np.arcsinh(
+      x[:, 1:] / actions.SIGMA_DATA), rtol=1e-5, atol=1e-7)
+  assert actions.ActionSpace().compand == ()
+  np.testing.assert_array_equal(actions.standardize(x, actions.ActionSpace()),
+                                x)
+
+
+def test_compand_config_round_trip_and_absent_field():
+  block = planner_config.action_config(COMPANDED)
+  assert actions.ActionSpace.from_config(block) == COMPANDED
+  assert planner_config.get_config().action.compand == ()
+  # A config.json written before the field (or with a JSON list).
+  legacy = dict(block.to_dict())
+  legacy.pop('compand')
+  assert actions.ActionSpace.from_config(legacy).compand == ()
+  listed = dict(block.to_dict(), compand=['dy'])
+  assert actions.ActionSpace.from_config(listed) == COMPANDED
+
+
+@pytest.mark.parametrize('compand', [('dz',), ('dy', 'dy')])
+def test_compand_refuses_unknown_or_repeated_names(compand):
+  with pytest.raises(ValueError, match='action.compand'):
+    actions.ActionSpace(compand=compand)
+
+
+def test_a_distilled_student_takes_its_teachers_compand():
+  # Imported here: the trainer module pulls in the whole training stack.
+  from cplanner_jax.train import trainer
+  student = ml_collections.ConfigDict({'planner': {
+      'action': planner_config.action_config(actions.ActionSpace())}})
+  teacher = ml_collections.ConfigDict({'planner': {
+      'action': planner_config.action_config(COMPANDED)}})
+  taken = trainer.with_teacher_actions(student, teacher)
+  assert actions.ActionSpace.from_config(taken.planner.action) == COMPANDED
+  # A teacher's config.json from before the field: none.
+  legacy = teacher.to_dict()
+  del legacy['planner']['action']['compand']
+  taken = trainer.with_teacher_actions(
+      ml_collections.ConfigDict({'planner': {'action': dict(
+          planner_config.action_config(COMPANDED).to_dict())}}),
+      ml_collections.ConfigDict(legacy))
+  assert taken.planner.action.compand == ()
