@@ -7,7 +7,7 @@ cores.
 
 The demo's planner, data and selection split (`configs/demo.py`: the small
 planner, batches of 64 scenarios x 1 frame from 4,000 generated training
-scenarios, every sample aggregated, half perturbed, checkpoints selected
+scenarios, every sample aggregated, checkpoints selected
 on the 200-scenario selection split), run for longer: STEPS steps, validated
 every quarter of the run. One step count for every method, so that a table
 compares methods at one budget.

@@ -23,9 +23,10 @@ beside a test run; 547-887 s before aggregation). Its own budget:
 `num_train_steps` steps of `batch_size` scenarios x
 `data.frames_per_scenario` frames from TRAIN_SCENARIOS generated training
 scenarios, every sample a state the planner reached itself in 5 steps from
-the log (`training.py`'s `data.aggregation`), half of them also perturbed
-off the log, labelled with the expert's way back
-(`data.perturbation`). Checkpoints are selected on the
+the log (`training.py`'s `data.aggregation`), labelled with the expert's
+way back. With one frame per scenario, all of it aggregated, the perturbed
+starts of `data.perturbation` (probability 0.5) are drawn for no sample;
+they apply to frames beyond `aggregation.frames`. Checkpoints are selected on the
 200-scenario selection split of validation seed 100 (`training.py`), never
 on the validation seed 0 that `make demo` and the reproduction table
 report. `demo.get_config('mlp')` (or 'plant', 'diffusion') trains a

@@ -33,7 +33,7 @@ from cplanner_jax.configs import evaluate
 
 # The common budget of the demo-size rows (configs/demo.py).
 DEMO_BUDGET = ('small, configs/demo.py: 1,200 steps x 64 scenarios x 1 '
-               'frame of 4,000, half perturbed, aggregated (2 CPU cores)')
+               'frame of 4,000, every frame aggregated (2 CPU cores)')
 # The reported split (owned here; training refuses to select on it).
 DATA_PATH = 'data_cache/suite/validation_500/validation.tfrecord*'
 # Training runs per learned demo-size row (`--config.seed`).

@@ -133,9 +133,11 @@ def get_config(kind: str = 'consistency',
   # lever that made results stop depending on the seed (docs/results/
   # aggregation.md: MLP OR 7.6 -> 0.3, CR 13.1 -> 6.4 over three training
   # seeds), at about rollout_steps planner calls per aggregated frame
-  # (2-3x the step time of the small planner). `AggregationConfig`'s
-  # fields, off (frames 0) unless a config turns it on; params 'ema' |
-  # 'current'.
+  # (2-3x the step time of the small planner). The aggregated frames are
+  # the first of each scenario's, and the perturbation above applies only
+  # to the rest: at `frames_per_scenario` 1 (the default) no sample is
+  # perturbed. `AggregationConfig`'s fields, off (frames 0) unless a config
+  # turns it on; params 'ema' | 'current'.
   config.data.aggregation = config_files.config_dict_from(
       dataclasses.replace(samples.aggregation, frames=1))
 

@@ -281,6 +281,26 @@ def test_aggregated_states_are_the_policys_and_labelled_back(batch):
               scenario.log_trajectory, sdc, t, 1)[0][0, 1])
 
 
+def test_perturbation_applies_only_to_frames_beyond_the_aggregated(batch):
+  """The default recipe's shape (one frame per scenario, aggregated):
+  perturbation, even at probability 1, draws no sample; with a second frame
+  that one is perturbed."""
+  policy = lambda observation, rng: jnp.array([1.0, 0.0, 0.0]) + (
+      0.0 * observation.tokens.sum())
+  make = jax.jit(samples_lib.make_samples, static_argnums=(2, 3))
+  always = samples_lib.PerturbationConfig(probability=1.0)
+  one = samples_lib.SampleConfig(
+      frames_per_scenario=1, perturbation=always,
+      aggregation=samples_lib.AggregationConfig(frames=1))
+  samples = make(batch, jax.random.PRNGKey(2), one, policy)
+  assert np.all(samples.aggregated) and not np.any(samples.perturbed)
+  two = dataclasses.replace(one, frames_per_scenario=2)
+  samples = make(batch, jax.random.PRNGKey(2), two, policy)
+  np.testing.assert_array_equal(samples.aggregated[:, 0], True)
+  np.testing.assert_array_equal(samples.perturbed[:, 0], False)
+  np.testing.assert_array_equal(samples.perturbed[:, 1], True)
+
+
 def test_aggregation_needs_a_policy(batch):
   config = samples_lib.SampleConfig(
       frames_per_scenario=2,
