@@ -103,9 +103,7 @@ def main(argv=None):
   scenarios = diagnostic.read_scenarios(args.data, args.num_scenarios,
                                         datatypes.PaddingConfig())
   batch = diagnostic.training_scenarios(scenarios, sample_config.tokenizer)
-  learned = policy_lib.make_policy(planner, gen, policy_lib.PolicyConfig(
-      steps=int(config.policy.steps)))
-  drive = lambda observation, rng: learned(params, observation, rng).data
+  drive = diagnostic.checkpoint_drive(planner, gen, config, params)
   key = jax.random.key(args.seed)
   k_samples, k_init, k_train, k_draw = jax.random.split(key, 4)
   samples = jax.jit(lambda b, k: samples_lib.make_samples(

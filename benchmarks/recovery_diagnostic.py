@@ -171,6 +171,15 @@ def read_scenarios(spec: str, num: int, padding: datatypes.PaddingConfig
   return scenarios
 
 
+def checkpoint_drive(planner, gen, config: ml_collections.ConfigDict, params):
+  """`drive(observation, rng) -> raw DeltaLocal action [3]`: the loaded
+  checkpoint's policy with its own sampler steps (`config.policy.steps`),
+  as the trainer's aggregation drives it."""
+  learned = policy_lib.make_policy(planner, gen, policy_lib.PolicyConfig(
+      steps=int(config.policy.steps)))
+  return lambda observation, rng: learned(params, observation, rng).data
+
+
 def training_scenarios(scenarios, tokenizer: tokenize.TokenizerConfig
                        ) -> dataset_lib.TrainingScenario:
   """`TrainingScenario [S]`: what the train step reads, statics built for

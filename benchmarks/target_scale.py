@@ -147,9 +147,7 @@ def main(argv=None):
   scenarios = diagnostic.read_scenarios(args.data, args.num_scenarios,
                                         datatypes.PaddingConfig())
   batch = diagnostic.training_scenarios(scenarios, base.tokenizer)
-  learned = policy_lib.make_policy(planner, gen, policy_lib.PolicyConfig(
-      steps=int(config.policy.steps)))
-  drive = lambda observation, rng: learned(params, observation, rng).data
+  drive = diagnostic.checkpoint_drive(planner, gen, config, params)
   f = args.frames_per_scenario
   results = {'checkpoint': args.checkpoint, 'kind': planner.kind,
              'sigma_data': sigma_data, 'data': args.data,

@@ -37,21 +37,28 @@ def test_standardised_steps_have_mean_zero_and_std_sigma_data():
   assert plain[:, 1].std() < 0.02 and plain[:, 2].std() < 0.1
 
 
-def test_round_trips():
-  # encode(decode(x)) == x, to float32 rounding, for any encoded x.
+def _assert_round_trips(space, rtol, atol):
+  """encode(decode(x)) == x for any encoded x, to float32 rounding (within
+  `rtol`, `atol`), and decode(encode(raw)) == raw over the ranges; returns
+  the encoded draws."""
   encoded = RNG.normal(0, 3, (1000, 3)).astype(np.float32)
-  back = actions.normalize(actions.denormalize(encoded, SPACE, clip=False),
-                           SPACE)
-  np.testing.assert_allclose(back, encoded, rtol=1e-5, atol=2e-6)
-  standardised = actions.standardize(actions.unstandardize(encoded, SPACE),
-                                     SPACE)
-  np.testing.assert_allclose(standardised, encoded, rtol=1e-6, atol=1e-6)
-  # decode(encode(raw)) == raw over the ranges.
+  back = actions.normalize(actions.denormalize(encoded, space, clip=False),
+                           space)
+  np.testing.assert_allclose(back, encoded, rtol=rtol, atol=atol)
   low, high = np.array(RANGES.low), np.array(RANGES.high)
   raw = RNG.uniform(low, high, (1000, 3)).astype(np.float32)
   np.testing.assert_allclose(
-      actions.denormalize(actions.normalize(raw, SPACE), SPACE), raw,
+      actions.denormalize(actions.normalize(raw, space), space), raw,
       atol=2e-6)
+  return encoded
+
+
+def test_round_trips():
+  encoded = _assert_round_trips(SPACE, rtol=1e-5, atol=2e-6)
+  standardised = actions.standardize(actions.unstandardize(encoded, SPACE),
+                                     SPACE)
+  np.testing.assert_allclose(standardised, encoded, rtol=1e-6, atol=1e-6)
+  low, high = np.array(RANGES.low), np.array(RANGES.high)
   # Decoding clips on the ranges, after undoing the standardisation.
   out = np.asarray(actions.denormalize(encoded * 100, SPACE))
   assert np.all(out >= low - 1e-6) and np.all(out <= high + 1e-6)
@@ -156,15 +163,8 @@ def test_compand_keeps_logged_steps_and_compresses_corrections():
 
 
 def test_compand_round_trips():
-  encoded = RNG.normal(0, 3, (1000, 3)).astype(np.float32)
-  back = actions.normalize(
-      actions.denormalize(encoded, COMPANDED, clip=False), COMPANDED)
-  np.testing.assert_allclose(back, encoded, rtol=1e-4, atol=1e-5)
-  low, high = np.array(RANGES.low), np.array(RANGES.high)
-  raw = RNG.uniform(low, high, (1000, 3)).astype(np.float32)
-  np.testing.assert_allclose(
-      actions.denormalize(actions.normalize(raw, COMPANDED), COMPANDED), raw,
-      atol=2e-6)
+  _assert_round_trips(COMPANDED, rtol=1e-4, atol=1e-5)
+  high = np.array(RANGES.high)
   # Far beyond the ranges sinh overflows to inf, which decoding clips.
   out = np.asarray(actions.denormalize(np.full((1, 3), 60.0, np.float32),
                                        COMPANDED))
