@@ -14,7 +14,8 @@ re-initialised and trained for `--steps` on EDM's loss (clip 1, AdamW,
 warm-up and cosine, as the trainer) on those samples, three times, with
 the targets:
   * as encoded now (the standardised dy is 12-16 sigma_data off the log);
-  * dy companded, 0.5 asinh(dy / 0.5), sampled through its inverse;
+  * dy companded as `planner.action.compand=('dy',)` does (0.5 asinh(dy /
+    0.5)), sampled through its inverse;
   * dy set to 0 (the control: the problem without dy).
 Then DPM-Solver++(2M) 10 steps draws `--draws` plans per sample. Reported,
 in metres (rad) a step: the error of the mean over draws and the spread
@@ -57,21 +58,23 @@ DY = 1
 VARIANTS = ('as encoded', 'asinh dy', 'dy = 0 (control)')
 
 
-def encode_dy(a: jax.Array, variant: str, sigma_data: float) -> jax.Array:
-  """The targets `[M, 3]` of a variant."""
+def variant_space(space: actions_lib.ActionSpace, variant: str
+                  ) -> actions_lib.ActionSpace:
+  """The action encoding a variant trains and samples in: the library's
+  companding of dy for 'asinh dy', the checkpoint's own otherwise."""
   if variant == 'asinh dy':
-    return a.at[:, DY].set(sigma_data * jnp.arcsinh(a[:, DY] / sigma_data))
+    return dataclasses.replace(space, compand=('dy',))
+  return space
+
+
+def encode_targets(a: jax.Array, space: actions_lib.ActionSpace,
+                   variant: str) -> jax.Array:
+  """The targets `[M, 3]` of a variant, from `a` encoded in `space`."""
+  target = actions_lib.standardize(actions_lib.unstandardize(a, space),
+                                   variant_space(space, variant))
   if variant == 'dy = 0 (control)':
-    return a.at[:, DY].set(0.0)
-  return a
-
-
-def decode_dy(plans: np.ndarray, variant: str, sigma_data: float):
-  """The inverse of `encode_dy` on sampled plans `[..., 3]`."""
-  plans = np.array(plans)
-  if variant == 'asinh dy':
-    plans[..., DY] = sigma_data * np.sinh(plans[..., DY] / sigma_data)
-  return plans
+    target = target.at[:, DY].set(0.0)
+  return target
 
 
 def main(argv=None):
@@ -133,7 +136,7 @@ def main(argv=None):
   rows = []
   for variant in VARIANTS:
     start = time.time()
-    target = encode_dy(a, variant, edm.sigma_data)
+    target = encode_targets(a, space, variant)
 
     @jax.jit
     def step(carry, k, target=target):
@@ -153,12 +156,11 @@ def main(argv=None):
     draws = jax.jit(lambda p: jax.vmap(lambda k: generative.sample_dpm_solver(
         denoiser(p), k, a.shape, gen.dpm_solver))(
             jax.random.split(k_draw, args.draws)))(carry[0])
-    plans = decode_dy(draws, variant, edm.sigma_data)  # [draws, M, 3]
-    raw = np.asarray(actions_lib.denormalize(jnp.asarray(plans)[..., None, :],
-                                             space))[..., 0, :]
+    raw = np.asarray(actions_lib.denormalize(  # [draws, M, 3]
+        draws[..., None, :], variant_space(space, variant)))[..., 0, :]
+    truth_variant = variant if variant == 'dy = 0 (control)' else 'as encoded'
     truth = np.asarray(actions_lib.denormalize(
-        encode_dy(a, 'dy = 0 (control)' if variant.startswith('dy = 0')
-                  else 'as encoded', edm.sigma_data)[:, None, :], space,
+        encode_targets(a, space, truth_variant)[:, None, :], space,
         clip=False))[:, 0]
     error = np.abs(raw.mean(0) - truth)[valid].mean(0)
     spread = raw.std(0)[valid].mean(0)
