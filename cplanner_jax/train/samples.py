@@ -27,7 +27,9 @@ log-replay samples):
   `aggregation.frames` of each scenario's frames start `rollout_steps`
   frames earlier on the log and are driven there by the policy being
   trained (its EMA or current parameters, passed to `make_samples`), inside
-  the graph; the sample is the state the policy reached.
+  the graph; the sample is the state the policy reached. With
+  `perturbed_starts`, the perturbation's drift (not its correction steps)
+  moves where those rollouts start, with its probability.
 Both are labelled by `correction_targets`: the expert aims each step at
 the logged pose one step on, offset by (1 - 1 / correction_steps) of the
 ego's present offset from the log (in the log's frame, yaw included), and
@@ -128,11 +130,18 @@ class AggregationConfig:
     rollout_steps: steps the policy drives from the log before the sample
       (<= `frame_range[0]`).
     params: 'ema' (the weights validation evaluates) or 'current'.
+    perturbed_starts: with `data.perturbation`'s probability, a rollout
+      starts from the pose its biased drift reaches instead of the log's
+      (the drift ends where the rollout begins; no expert correction steps:
+      the policy drives the way back, and the state it reaches is
+      labelled). Without it, under the default one aggregated frame per
+      scenario, the perturbation draws no sample at all.
   """
 
   frames: int = 0
   rollout_steps: int = 5
   params: str = 'ema'
+  perturbed_starts: bool = False
 
   def __post_init__(self):
     if self.frames < 0:
@@ -196,6 +205,20 @@ class SampleConfig:
         raise ValueError(f'data.aggregation.rollout_steps='
                          f'{self.aggregation.rollout_steps} must be <= '
                          f'data.frame_range[0]={lo}')
+    if self.aggregation.perturbed_starts:
+      if not self.aggregation.frames or self.perturbation.probability == 0:
+        raise ValueError('data.aggregation.perturbed_starts needs '
+                         'data.aggregation.frames > 0 and '
+                         'data.perturbation.probability > 0 (got '
+                         f'{self.aggregation.frames} and '
+                         f'{self.perturbation.probability})')
+      reach = self.aggregation.rollout_steps + self.perturbation.drift_steps
+      if reach > lo:
+        raise ValueError('data.aggregation.perturbed_starts: '
+                         'data.aggregation.rollout_steps + '
+                         f'data.perturbation.drift_steps = {reach} must be '
+                         f'<= data.frame_range[0]={lo} (the drift starts '
+                         'that many frames before the drawn frame)')
 
 
 @struct.dataclass
@@ -375,15 +398,14 @@ def _log_valid_since(scenario: TrainingScenario, t0, num_steps: int):
   return jnp.all(window)
 
 
-def _perturbed_state(scenario: TrainingScenario, t0, rng,
-                     config: SampleConfig) -> SimulatorState:
-  """The state at t0 + k after the biased drift into t0 and k correction
-  steps (unbatched scenario)."""
+def _drifted_state(scenario: TrainingScenario, t0, rng,
+                   config: SampleConfig) -> SimulatorState:
+  """The state at t0 after the biased drift of `drift_steps` from the log
+  (unbatched scenario)."""
   p = config.perturbation
   space = config.action_space
   sdc = jnp.argmax(scenario.object_metadata.is_sdc)
-  log_sdc = _sdc_frames(scenario.log_trajectory, sdc)
-  k_lat, k_lon, k_yaw, k_speed, k_steps = jax.random.split(rng, 5)
+  k_lat, k_lon, k_yaw, k_speed, _ = jax.random.split(rng, 5)
   u = lambda key, bound: jax.random.uniform(key, (), jnp.float32, -bound,
                                             bound)
   m = p.drift_steps
@@ -402,7 +424,20 @@ def _perturbed_state(scenario: TrainingScenario, t0, rng,
     step = _clip(logged[i] * scale + bias, space)
     return jnp.where(stalled, jnp.zeros_like(step), step)
 
-  state = _drive(log_replay_state(scenario, t0 - m), m, drift)
+  return _drive(log_replay_state(scenario, t0 - m), m, drift)
+
+
+def _perturbed_state(scenario: TrainingScenario, t0, rng,
+                     config: SampleConfig) -> SimulatorState:
+  """The state at t0 + k after the biased drift into t0 and k correction
+  steps (unbatched scenario)."""
+  p = config.perturbation
+  space = config.action_space
+  sdc = jnp.argmax(scenario.object_metadata.is_sdc)
+  log_sdc = _sdc_frames(scenario.log_trajectory, sdc)
+  # The drift's split, so that its last key draws k as before the split.
+  k_steps = jax.random.split(rng, 5)[4]
+  state = _drifted_state(scenario, t0, rng, config)
   last = config.frame_range[1]
   steps = jax.random.randint(k_steps, (), 0, p.max_correction_steps + 1)
   steps = jnp.minimum(steps, last - t0)
@@ -483,8 +518,9 @@ def _one_sample(scenario: TrainingScenario, t, rng, config: SampleConfig):
 def _aggregated_sample(scenario: TrainingScenario, t, rng, policy: Policy,
                        config: SampleConfig):
   """`_one_sample`'s outputs for the state `policy` reaches at t after
-  `aggregation.rollout_steps` steps from the log (the log's state where
-  the SDC's log has a gap in those frames)."""
+  `aggregation.rollout_steps` steps from the log, or with
+  `perturbed_starts` from a drifted pose (the log's state where the SDC's
+  log has a gap in those frames)."""
   m = config.aggregation.rollout_steps
   keys = jax.random.split(rng, m)
 
@@ -492,12 +528,24 @@ def _aggregated_sample(scenario: TrainingScenario, t, rng, policy: Policy,
     observation = tokenize.tokenize(state, scenario.static, config.tokenizer)
     return policy(observation, keys[i])
 
-  rolled = _drive(log_replay_state(scenario, t - m), m, act)
+  start = log_replay_state(scenario, t - m)
   ok = _log_valid_since(scenario, t, m)
+  perturbed = jnp.bool_(False)
+  if config.aggregation.perturbed_starts:
+    # Keys folded off `rng`, so that the policy's keys are those of a
+    # rollout from the log.
+    k_on, k_drift = jax.random.split(jax.random.fold_in(rng, 1))
+    p = config.perturbation
+    perturbed = (jax.random.uniform(k_on) < p.probability) & (
+        _log_valid_since(scenario, t, m + p.drift_steps))
+    start = jax.tree.map(lambda a, b: jnp.where(perturbed, a, b),
+                         _drifted_state(scenario, t - m, k_drift, config),
+                         start)
+  rolled = _drive(start, m, act)
   state = jax.tree.map(lambda a, b: jnp.where(ok, a, b), rolled,
                        log_replay_state(scenario, t))
   observation, normalized, mask = _labelled(scenario, state, t, ok, config)
-  return observation, normalized, mask, t, jnp.bool_(False), ok
+  return observation, normalized, mask, t, perturbed & ok, ok
 
 
 def make_samples(scenarios: TrainingScenario, rng: jax.Array,

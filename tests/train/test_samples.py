@@ -301,6 +301,53 @@ def test_perturbation_applies_only_to_frames_beyond_the_aggregated(batch):
   np.testing.assert_array_equal(samples.perturbed[:, 1], True)
 
 
+def test_perturbed_starts_drift_where_the_policy_starts(batch):
+  """With `perturbed_starts` (probability 1), each aggregated sample is the
+  state the policy reaches from the drifted pose, not from the log, and is
+  labelled with the expert's correction from there."""
+  step = jnp.array([1.0, 0.0, 0.0])
+  policy = lambda observation, rng: step + 0.0 * observation.tokens.sum()
+  make = jax.jit(samples_lib.make_samples, static_argnums=(2, 3))
+  m = 4
+  config = samples_lib.SampleConfig(
+      frames_per_scenario=1,
+      perturbation=samples_lib.PerturbationConfig(probability=1.0),
+      aggregation=samples_lib.AggregationConfig(
+          frames=1, rollout_steps=m, perturbed_starts=True))
+  samples = make(batch, jax.random.PRNGKey(6), config, policy)
+  assert np.all(samples.aggregated) and np.all(samples.perturbed)
+  from_log = make(batch, jax.random.PRNGKey(6), dataclasses.replace(
+      config, aggregation=dataclasses.replace(config.aggregation,
+                                              perturbed_starts=False)),
+                  policy)
+  np.testing.assert_array_equal(samples.frames, from_log.frames)
+  assert not np.any(from_log.perturbed)
+  drift = jax.jit(samples_lib._drifted_state, static_argnums=3)
+  for b in range(2):
+    scenario = _scenario(batch, b)
+    _, sdc = _sdc_log(scenario)
+    t = int(samples.frames[b, 0])
+    # The sample's key, as make_samples splits it (scenario, then frame).
+    key = jax.random.split(jax.random.PRNGKey(6), 2)[b]
+    sample_key = jax.random.split(jax.random.split(key)[1], 1)[0]
+    k_drift = jax.random.split(jax.random.fold_in(sample_key, 1))[1]
+    start = drift(scenario, jnp.int32(t - m), k_drift, config)
+    ego = jax.tree.map(lambda a: jnp.asarray(a)[sdc, t - m],
+                       start.sim_trajectory)
+    for _ in range(m):
+      ego = DeltaLocal().forward(
+          samples_lib.dynamics_base.Action.create(step), ego)
+    expected = samples_lib.correction_targets(
+        ego, _sdc_log_jnp(scenario), t, SPACE, config.correction_steps)
+    np.testing.assert_allclose(
+        samples.targets[b, 0],
+        actions_lib.normalize(expected, SPACE, clip=True), atol=1e-4)
+    # The drift moved the start: the labels are not those of the rollout
+    # from the log.
+    assert np.abs(np.asarray(samples.targets[b]) -
+                  np.asarray(from_log.targets[b])).max() > 1e-3
+
+
 def test_aggregation_needs_a_policy(batch):
   config = samples_lib.SampleConfig(
       frames_per_scenario=2,
@@ -319,6 +366,12 @@ def test_aggregation_needs_a_policy(batch):
                                                     rollout_steps=12)),
      'rollout_steps'),
     (dict(correction_steps=0), 'correction_steps'),
+    (dict(aggregation=samples_lib.AggregationConfig(
+        frames=1, perturbed_starts=True)), 'perturbation.probability'),
+    (dict(perturbation=samples_lib.PerturbationConfig(probability=0.5),
+          aggregation=samples_lib.AggregationConfig(
+              frames=1, rollout_steps=6, perturbed_starts=True)),
+     'rollout_steps . data.perturbation.drift_steps'),
 ])
 def test_bad_sample_configs_name_the_field(changes, field):
   with pytest.raises(ValueError, match=field):
