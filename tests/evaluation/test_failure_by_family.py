@@ -3,7 +3,11 @@ generated family (loaded from its path: benchmarks/ is not a package)."""
 
 import json
 
+import numpy as np
 import pytest
+
+from cplanner_jax.data import datatypes, writer
+from cplanner_jax.scenarios import generate
 
 from tests.benchmark_helpers import load_benchmark
 
@@ -39,3 +43,53 @@ def test_an_id_of_no_family_names_the_file_and_line(tool, tmp_path):
                             'collision': False, 'progress': 1.0}])
   with pytest.raises(SystemExit, match=r'per_scenario.jsonl:1: scenario_id'):
     tool.by_family(path)
+
+
+def test_at_rest_starts_count_apart(tool, tmp_path):
+  row = lambda i, col: {'scenario_id': f'gen-va-0-{i}-cr', 'off_road': False,
+                        'collision': col, 'progress': 1.0}
+  path = _write(tmp_path, [row(0, True), row(1, False), row(2, True)])
+  table = tool.by_family(path, {'gen-va-0-0-cr': True, 'gen-va-0-1-cr': False,
+                                'gen-va-0-2-cr': True})
+  assert table['cruise, at rest']['collision'] == 2
+  assert table['cruise, at rest']['episodes'] == 2
+  assert table['cruise'] == {'episodes': 1, 'off_road': 0, 'collision': 0,
+                             'PR': 100.0}
+  with pytest.raises(SystemExit, match='is not in --data'):
+    tool.by_family(path, {'gen-va-0-0-cr': True})
+
+
+def test_starts_at_rest_reads_the_logged_speed(tool, tmp_path):
+  """Two generated scenes, one SDC set at rest at the current frame: the
+  records say which."""
+  config = generate.load_config()
+  scenes = [generate.generate_one('cruise', 'validation', 0, i, config)[0]
+            for i in range(2)]
+  t = datatypes.CURRENT_TIME_INDEX
+  log = scenes[1].log_trajectory
+  sdc = int(scenes[1].sdc_index)
+  vel_x, vel_y = np.array(log.vel_x), np.array(log.vel_y)
+  vel_x[sdc, t] = vel_y[sdc, t] = 0.0
+  scenes[1] = scenes[1].replace(log_trajectory=log.replace(vel_x=vel_x,
+                                                           vel_y=vel_y))
+  path = tmp_path / 'two.tfrecord'
+  writer.write_scenarios(str(path), scenes)
+  at_rest = tool.starts_at_rest(str(path))
+  ids = [bytes(np.asarray(s.scenario_id)).rstrip(b'\0').decode()
+         for s in scenes]
+  assert at_rest[ids[1]] is True
+  first = scenes[0].log_trajectory
+  sdc = int(scenes[0].sdc_index)
+  speed = np.hypot(np.asarray(first.vel_x)[sdc, t],
+                   np.asarray(first.vel_y)[sdc, t])
+  assert at_rest[ids[0]] is bool(speed < tool.AT_REST_SPEED)
+
+
+def test_start_from_rest_summary():
+  tool = load_benchmark('start_from_rest')
+  row = tool.summary({'planner': np.array([0.0, 0.05, 0.3, 0.7]),
+                      'log': np.array([0.0, 0.0, 0.0, 0.02])})
+  assert row['scenarios'] == 4
+  assert row['share_moving'] == 0.5
+  np.testing.assert_allclose([row['median_dx'], row['mean_dx'],
+                              row['log_mean_dx']], [0.175, 0.2625, 0.005])

@@ -1,0 +1,121 @@
+"""Does a trained planner stay at rest where its log is at rest?
+
+    .venv/bin/python benchmarks/start_from_rest.py \
+        --checkpoint checkpoints/demo runs/agg_consistency_seed1 ... \
+        [--data 'data_cache/suite/validation_500/validation.tfrecord*'] \
+        [--frames 10 15] [--out benchmarks/results/start_from_rest.json]
+
+For every scenario of `--data` whose SDC's log is at rest at the current
+frame (`failure_by_family.sdc_at_rest`: a car held in a queue, at a stop
+line), each checkpoint's policy, built as the evaluator builds it
+(`evaluation.load_learned_policy`), plans from the log-replay state at each
+of `--frames` (tokenized as in closed loop). Reported per checkpoint and
+frame: the executed step's dx (metres per step; 0.1 is 1 m/s), its median
+and mean, the share above `MOVING_STEP`, and the log's own mean step there.
+Every closed-loop episode starts at frame 10 from the log's state, so a
+planner that leaves a queue at cruising speed here runs into the car ahead
+(docs/results/collisions.md). Writes JSON beside the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks._results import write_results  # noqa: E402
+from benchmarks.failure_by_family import sdc_at_rest  # noqa: E402
+
+from cplanner_jax import evaluation, tokenize  # noqa: E402
+from cplanner_jax.data import reader  # noqa: E402
+from cplanner_jax.models import actions as actions_lib  # noqa: E402
+from cplanner_jax.planning import checkpoint as checkpoint_lib  # noqa: E402
+from cplanner_jax.train import dataset as dataset_lib  # noqa: E402
+from cplanner_jax.train import samples as samples_lib  # noqa: E402
+
+# m per step (1 m/s at 10 Hz): a step above it has left the rest.
+MOVING_STEP = 0.1
+
+
+def at_rest_scenarios(spec: str) -> list:
+  """The scenarios of `spec` whose SDC's log is at rest at the current
+  frame."""
+  scenarios = [s for s in reader.read_scenarios(spec) if sdc_at_rest(s)]
+  if not scenarios:
+    raise SystemExit(f'--data={spec!r}: no scenario starts at rest')
+  return scenarios
+
+
+def first_steps(path: str, scenarios: list, frames, seed: int) -> dict:
+  """{frame: {'planner': dx [S], 'log': dx [S]}} for one checkpoint."""
+  planner, params, _ = checkpoint_lib.load_planner(path, '--checkpoint')
+  learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
+      'name': planner.kind, 'checkpoint': path, 'steps': None,
+      'num_candidates': 1}))
+  stored = [dataset_lib.training_scenario(s, planner.tokenizer)
+            for s in scenarios]
+  batch = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *stored)
+  keys = jax.random.split(jax.random.key(seed), len(scenarios))
+
+  def plan(scenario, key, t):
+    state = samples_lib.log_replay_state(scenario, t)
+    observation = tokenize.tokenize(state, scenario.static,
+                                    planner.tokenizer)
+    sdc = jnp.argmax(scenario.object_metadata.is_sdc)
+    logged, _ = actions_lib.expert_action_targets(
+        scenario.log_trajectory, sdc, t, 1)
+    return learned.policy(params, observation, key).data[0], logged[0, 0]
+
+  run = jax.jit(jax.vmap(plan, in_axes=(0, 0, None)))
+  out = {}
+  for t in frames:
+    planned, logged = run(batch, keys, jnp.int32(t))
+    out[t] = {'planner': np.asarray(planned), 'log': np.asarray(logged)}
+  return out
+
+
+def summary(steps: dict) -> dict:
+  dx = steps['planner']
+  return {'scenarios': int(dx.size),
+          'median_dx': float(np.median(dx)), 'mean_dx': float(dx.mean()),
+          'share_moving': float((dx > MOVING_STEP).mean()),
+          'log_mean_dx': float(steps['log'].mean())}
+
+
+def main(argv=None) -> None:
+  parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  parser.add_argument('--checkpoint', nargs='+', required=True)
+  parser.add_argument(
+      '--data', default='data_cache/suite/validation_500/validation.tfrecord*')
+  parser.add_argument('--frames', type=int, nargs='+', default=[10, 15])
+  parser.add_argument('--seed', type=int, default=0)
+  parser.add_argument('--out',
+                      default='benchmarks/results/start_from_rest.json')
+  args = parser.parse_args(argv)
+  scenarios = at_rest_scenarios(args.data)
+  results = {}
+  print(f'{len(scenarios)} scenarios whose SDC starts at rest ({args.data})')
+  print('| checkpoint | frame | median dx (m/step) | mean dx | share > '
+        f'{MOVING_STEP} | log mean dx |')
+  print('|---|---|---|---|---|---|')
+  for path in args.checkpoint:
+    steps = first_steps(path, scenarios, args.frames, args.seed)
+    results[path] = {str(t): summary(s) for t, s in steps.items()}
+    for t, row in results[path].items():
+      print(f"| {path} | {t} | {row['median_dx']:.3f} | "
+            f"{row['mean_dx']:.3f} | {row['share_moving']:.2f} | "
+            f"{row['log_mean_dx']:.3f} |")
+  write_results(args.out, {'data': args.data, 'frames': args.frames,
+                           'moving_step': MOVING_STEP, 'results': results})
+
+
+if __name__ == '__main__':
+  main()
