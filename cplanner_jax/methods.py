@@ -29,11 +29,14 @@ class Method:
     default_steps: the sampler steps when `config.policy.steps` is None
       (None for the policies without a sampler: the reference ones; the
       regression heads take 1 and ignore it).
+    compand: the action dimensions its training config compands
+      (`config.planner.action.compand`).
   """
 
   name: str
   family: str
   default_steps: int | None = None
+  compand: tuple[str, ...] = ()
 
   def __post_init__(self):
     if self.family not in FAMILIES:
@@ -57,8 +60,13 @@ METHODS = {m.name: m for m in (
     Method('constant_velocity', 'reference'),
     # One step: the paper's sampler.
     Method('consistency', 'generative', default_steps=1),
-    # DPM-Solver++(2M) in 10 denoiser calls: the paper's comparison.
-    Method('diffusion', 'generative', default_steps=10),
+    # DPM-Solver++(2M) in 10 denoiser calls: the paper's comparison. EDM's
+    # L2 loss does not survive dy's off-log correction labels at 12-16
+    # sigma_data unless dy is companded: OR 19.5 / 15.0 without, 1.5 / 1.5
+    # / 2.0 with, training seeds 0-2 on the selection split
+    # (docs/results/diffusion_diagnosis.md). The L1 losses are robust to
+    # those tails, and their rows were trained without it.
+    Method('diffusion', 'generative', default_steps=10, compand=('dy',)),
     Method('mlp', 'regression', default_steps=1),
     Method('plant', 'regression', default_steps=1),
 )}

@@ -187,11 +187,14 @@ def test_built_configs_hold_the_owners_defaults(kind, size):
   assert config.policy.num_candidates == planning.PolicyConfig().num_candidates
   # The samples the trainer draws: SampleConfig's defaults, perturbation
   # and aggregation on.
+  # The action space's defaults, with the method's own companding.
+  space = dataclasses.replace(actions_lib.ActionSpace(),
+                              compand=methods.get(kind).compand)
+  assert actions_lib.ActionSpace.from_config(config.planner.action) == space
   assert train_helpers.sample_config(config) == samples_lib.SampleConfig(
+      action_space=space,
       perturbation=samples_lib.PerturbationConfig(probability=0.5),
       aggregation=samples_lib.AggregationConfig(frames=1))
-  assert actions_lib.ActionSpace.from_config(config.planner.action) == (
-      actions_lib.ActionSpace())
 
 
 def test_evaluation_suite_and_tokenizer_configs_hold_the_owners_defaults():

@@ -117,8 +117,8 @@ def action_config(space: actions_lib.ActionSpace
   # Dimensions encoded through sigma_data asinh(. / sigma_data) after the
   # standardisation, e.g. ('dy',): the off-log correction labels put dy at
   # 12-16 sigma_data, which EDM's L2 loss does not survive
-  # (docs/results/diffusion_diagnosis.md). Off by default: one closed-loop
-  # run so far (diffusion, one seed, selection split), and the committed
-  # tables were trained without it. A config.json without the field: none.
+  # (docs/results/diffusion_diagnosis.md). None here; the training config
+  # sets each method's own (`methods.Method.compand`: dy for diffusion). A
+  # config.json without the field: none.
   config.compand = space.compand
   return config

@@ -64,6 +64,8 @@ def get_config(kind: str = 'consistency',
   config = ml_collections.ConfigDict()
   config.planner = planner_config.get_config(size)
   config.planner.kind = kind
+  config.planner.action.compand = methods.get(
+      kind, 'config.planner.kind').compand
   config.generative = generative_config.get_config()
   config.tokenizer = tokenizer_config.get_config()
 

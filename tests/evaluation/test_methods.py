@@ -14,6 +14,7 @@ from cplanner_jax.configs import reproduce as reproduce_config
 from cplanner_jax.configs import training
 from cplanner_jax.evaluation import outputs
 from cplanner_jax.evaluation import reproduce
+from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.models import planner as planner_lib
 from cplanner_jax.sim import dynamics
 
@@ -39,7 +40,10 @@ def test_every_method_has_its_policy_or_its_training_config(name):
     # A learned method's name is the planner kind it trains and loads.
     assert training.get_config(name, 'tiny').planner.kind == name
     assert method.default_steps >= 1
+    # What it compands is a dimension of the action space.
+    assert set(method.compand) <= set(actions_lib.NAMES)
   else:
+    assert not method.compand
     assert callable(evaluation.reference_policy(name, dynamics.DeltaLocal()))
 
 
