@@ -204,7 +204,7 @@ _LOWER_IS_BETTER = ('OR', 'CR', 'failure')
 def verdicts(result: dict, metrics=('OR', 'CR', 'PR')) -> dict:
   """Per metric, the best learned method where it beats every other by more
   than twice the larger of the two stds, else the tie of the methods within
-  that margin of the best. Only rows of two or more training runs are
+  that margin of the best; 'behind' lists the others. Only rows of two or more training runs are
   candidates: one run has no training-seed spread to compare against
   (reference policies have none either)."""
   rows = {name: row for name, row in result['methods'].items()
@@ -222,6 +222,8 @@ def verdicts(result: dict, metrics=('OR', 'CR', 'PR')) -> dict:
             2 * max(b['std'], rows[n]['all'][k]['std'])]
     out[k] = ({'best': best} if not tied else
               {'tie': sorted([best] + tied)})
+    # The rest are beyond that margin of the best.
+    out[k]['behind'] = sorted(n for n in rows if n != best and n not in tied)
   return out
 
 
@@ -292,8 +294,11 @@ def format_markdown(result: dict) -> str:
         f'{_cell(c["PR"], False)} | {row["budget"]} |')
   lines.append('')
   for k, verdict in verdicts(result).items():
+    behind = (f'; behind by more than twice the std: '
+              f'{", ".join(verdict["behind"])}' if verdict['behind'] else '')
     lines.append(f'- {k}: ' + (f'best: {verdict["best"]}' if 'best' in verdict
-                               else 'tie: ' + ', '.join(verdict['tie'])))
+                               else 'tie for best: ' +
+                               ', '.join(verdict['tie'])) + behind)
   per_seed = [(name, run) for name, row in result['methods'].items()
               for run in row.get('per_training_seed', ())]
   if per_seed:

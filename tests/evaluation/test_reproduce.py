@@ -74,9 +74,9 @@ def test_the_spread_is_over_training_runs(result):
 def test_verdicts_name_a_best_only_beyond_twice_the_std(result):
   verdicts = reproduce.verdicts(result[0])
   # OR: b (2 ± 1.41) against a (15 ± 5.66): 13 > 2 x 5.66.
-  assert verdicts['OR'] == {'best': 'b'}
+  assert verdicts['OR'] == {'best': 'b', 'behind': ['a']}
   # PR: a 93 ± 2.83 against b 98 ± 1.41: 5 <= 2 x 2.83, a tie.
-  assert verdicts['PR'] == {'tie': ['a', 'b']}
+  assert verdicts['PR'] == {'tie': ['a', 'b'], 'behind': []}
 
 
 def test_the_committed_schema(result):
@@ -95,7 +95,8 @@ def test_the_committed_schema(result):
     assert written[field]
   table = (out / 'reproduce.md').read_text()
   assert '| a | demo | 0, 1 | 15.00 ± 5.66 |' in table
-  assert '- PR: tie: a, b' in table
+  assert '- PR: tie for best: a, b\n' in table
+  assert '- OR: best: b; behind by more than twice the std: a' in table
 
 
 def test_a_checkpoint_without_its_seed_placeholder_is_an_error():
