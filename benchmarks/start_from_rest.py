@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/start_from_rest.py \
         --checkpoint checkpoints/demo runs/agg_consistency_seed1 ... \
         [--data 'data_cache/suite/validation_500/validation.tfrecord*'] \
-        [--frames 10 15] [--out benchmarks/results/start_from_rest.json]
+        [--max-scenarios 0] [--frames 10 15] \
+        [--out benchmarks/results/start_from_rest.json]
 
 For every scenario of `--data` whose SDC's log is at rest at the current
 frame (`failure_by_family.sdc_at_rest`: a car held in a queue, at a stop
@@ -45,10 +46,15 @@ from cplanner_jax.train import samples as samples_lib  # noqa: E402
 MOVING_STEP = 0.1
 
 
-def at_rest_scenarios(spec: str) -> list:
-  """The scenarios of `spec` whose SDC's log is at rest at the current
-  frame."""
-  scenarios = [s for s in reader.read_scenarios(spec) if sdc_at_rest(s)]
+def at_rest_scenarios(spec: str, max_scenarios: int = 0) -> list:
+  """The scenarios among the first `max_scenarios` of `spec` (0: all) whose
+  SDC's log is at rest at the current frame."""
+  scenarios = []
+  for number, scenario in enumerate(reader.read_scenarios(spec)):
+    if max_scenarios and number == max_scenarios:
+      break
+    if sdc_at_rest(scenario):
+      scenarios.append(scenario)
   if not scenarios:
     raise SystemExit(f'--data={spec!r}: no scenario starts at rest')
   return scenarios
@@ -95,12 +101,14 @@ def main(argv=None) -> None:
   parser.add_argument('--checkpoint', nargs='+', required=True)
   parser.add_argument(
       '--data', default='data_cache/suite/validation_500/validation.tfrecord*')
+  parser.add_argument('--max-scenarios', type=int, default=0,
+                      help='read only the first this many (0: all)')
   parser.add_argument('--frames', type=int, nargs='+', default=[10, 15])
   parser.add_argument('--seed', type=int, default=0)
   parser.add_argument('--out',
                       default='benchmarks/results/start_from_rest.json')
   args = parser.parse_args(argv)
-  scenarios = at_rest_scenarios(args.data)
+  scenarios = at_rest_scenarios(args.data, args.max_scenarios)
   results = {}
   print(f'{len(scenarios)} scenarios whose SDC starts at rest ({args.data})')
   print('| checkpoint | frame | median dx (m/step) | mean dx | share > '
