@@ -239,6 +239,17 @@ def test_perturbed_samples_are_labelled_with_the_correction(batch):
                 np.asarray(plain.targets)).max() > 0.01
 
 
+def _constant_rollout_labels(ego, step, num_steps, scenario, t, config):
+  """(the expert's correction [H, 3], its normalised labels) at the pose a
+  policy of constant `step` reaches from `ego` in `num_steps` steps."""
+  for _ in range(num_steps):
+    ego = DeltaLocal().forward(samples_lib.dynamics_base.Action.create(step),
+                               ego)
+  expected = samples_lib.correction_targets(
+      ego, _sdc_log_jnp(scenario), t, SPACE, config.correction_steps)
+  return expected, actions_lib.normalize(expected, SPACE, clip=True)
+
+
 def test_aggregated_states_are_the_policys_and_labelled_back(batch):
   """A policy that drifts left at a constant step: the sample is the state
   its own steps reached from the log, labelled with the expert's
@@ -267,14 +278,9 @@ def test_aggregated_states_are_the_policys_and_labelled_back(batch):
     for f in range(2):
       t = int(samples.frames[b, f])
       ego = jax.tree.map(lambda a: jnp.asarray(a[t - m]), log_sdc)
-      for _ in range(m):
-        ego = DeltaLocal().forward(
-            samples_lib.dynamics_base.Action.create(drift), ego)
-      expected = samples_lib.correction_targets(
-          ego, _sdc_log_jnp(scenario), t, SPACE, config.correction_steps)
-      np.testing.assert_allclose(
-          samples.targets[b, f],
-          actions_lib.normalize(expected, SPACE, clip=True), atol=1e-4)
+      expected, labels = _constant_rollout_labels(ego, drift, m, scenario, t,
+                                                  config)
+      np.testing.assert_allclose(samples.targets[b, f], labels, atol=1e-4)
       # The policy's drift left the log: the label steers back (right).
       assert float(expected[0, 1]) < float(
           actions_lib.expert_action_targets(
@@ -334,14 +340,8 @@ def test_perturbed_starts_drift_where_the_policy_starts(batch):
     start = drift(scenario, jnp.int32(t - m), k_drift, config)
     ego = jax.tree.map(lambda a: jnp.asarray(a)[sdc, t - m],
                        start.sim_trajectory)
-    for _ in range(m):
-      ego = DeltaLocal().forward(
-          samples_lib.dynamics_base.Action.create(step), ego)
-    expected = samples_lib.correction_targets(
-        ego, _sdc_log_jnp(scenario), t, SPACE, config.correction_steps)
-    np.testing.assert_allclose(
-        samples.targets[b, 0],
-        actions_lib.normalize(expected, SPACE, clip=True), atol=1e-4)
+    _, labels = _constant_rollout_labels(ego, step, m, scenario, t, config)
+    np.testing.assert_allclose(samples.targets[b, 0], labels, atol=1e-4)
     # The drift moved the start: the labels are not those of the rollout
     # from the log.
     assert np.abs(np.asarray(samples.targets[b]) -
