@@ -15,7 +15,9 @@ frame: the executed step's dx (metres per step; 0.1 is 1 m/s), its median
 and mean, the share above `MOVING_STEP`, and the log's own mean step there.
 Every closed-loop episode starts at frame 10 from the log's state, so a
 planner that leaves a queue at cruising speed here runs into the car ahead
-(docs/results/collisions.md). Writes JSON beside the table.
+(docs/results/collisions.md). `--ego-speed V` plans from the same states
+with the ego's speed set to V m/s: a planner that reads its own speed
+steps about V / 10 m. Writes JSON beside the table.
 """
 
 from __future__ import annotations
@@ -60,8 +62,22 @@ def at_rest_scenarios(spec: str, max_scenarios: int = 0) -> list:
   return scenarios
 
 
-def first_steps(path: str, scenarios: list, frames, seed: int) -> dict:
-  """{frame: {'planner': dx [S], 'log': dx [S]}} for one checkpoint."""
+def with_ego_speed(state, speed):
+  """`state` with the SDC's current velocity set to `speed` m/s along its
+  heading (what the tokenizer reads as the ego's speed)."""
+  traj, t = state.sim_trajectory, state.timestep
+  sdc = state.sdc_index
+  yaw = traj.yaw[sdc, t]
+  return state.replace(sim_trajectory=traj.replace(
+      vel_x=traj.vel_x.at[sdc, t].set(speed * jnp.cos(yaw)),
+      vel_y=traj.vel_y.at[sdc, t].set(speed * jnp.sin(yaw))))
+
+
+def first_steps(path: str, scenarios: list, frames, seed: int,
+                ego_speed: float | None = None) -> dict:
+  """{frame: {'planner': dx [S], 'log': dx [S]}} for one checkpoint; with
+  `ego_speed` the planner plans from the same states with the ego's speed
+  set to that (does its first step follow its own speed?)."""
   planner, params, _ = checkpoint_lib.load_planner(path, '--checkpoint')
   learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
       'name': planner.kind, 'checkpoint': path, 'steps': None,
@@ -73,6 +89,8 @@ def first_steps(path: str, scenarios: list, frames, seed: int) -> dict:
 
   def plan(scenario, key, t):
     state = samples_lib.log_replay_state(scenario, t)
+    if ego_speed is not None:
+      state = with_ego_speed(state, ego_speed)
     observation = tokenize.tokenize(state, scenario.static,
                                     planner.tokenizer)
     sdc = jnp.argmax(scenario.object_metadata.is_sdc)
@@ -105,6 +123,9 @@ def main(argv=None) -> None:
                       help='read only the first this many (0: all)')
   parser.add_argument('--frames', type=int, nargs='+', default=[10, 15])
   parser.add_argument('--seed', type=int, default=0)
+  parser.add_argument('--ego-speed', type=float, default=None,
+                      help='m/s: plan with the ego\'s speed set to this '
+                      '(default: the logged 0)')
   parser.add_argument('--out',
                       default='benchmarks/results/start_from_rest.json')
   args = parser.parse_args(argv)
@@ -115,13 +136,15 @@ def main(argv=None) -> None:
         f'{MOVING_STEP} | log mean dx |')
   print('|---|---|---|---|---|---|')
   for path in args.checkpoint:
-    steps = first_steps(path, scenarios, args.frames, args.seed)
+    steps = first_steps(path, scenarios, args.frames, args.seed,
+                        args.ego_speed)
     results[path] = {str(t): summary(s) for t, s in steps.items()}
     for t, row in results[path].items():
       print(f"| {path} | {t} | {row['median_dx']:.3f} | "
             f"{row['mean_dx']:.3f} | {row['share_moving']:.2f} | "
             f"{row['log_mean_dx']:.3f} |")
   write_results(args.out, {'data': args.data, 'frames': args.frames,
+                           'ego_speed': args.ego_speed,
                            'moving_step': MOVING_STEP, 'results': results})
 
 
