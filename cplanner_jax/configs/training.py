@@ -116,6 +116,10 @@ def get_config(kind: str = 'consistency',
   # (train/samples.py). Each expert step removes 1 / correction_steps of the
   # ego's offset from the log (pose and yaw): back over about a second.
   config.data.correction_steps = samples.correction_steps
+  # m/s^2 (0 = off): the labels change the ego's speed by at most this a
+  # step, so that they depend on the ego's own speed (DeltaLocal has no
+  # inertia; docs/results/collisions.md).
+  config.data.correction_max_accel = samples.correction_max_accel
   # Ego start perturbation: a biased drift of `drift_steps` clipped
   # DeltaLocal steps from the log, then 0..max_correction_steps expert
   # steps. On by default: without it nothing in the data shows a way back

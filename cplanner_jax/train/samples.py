@@ -169,6 +169,8 @@ class SampleConfig:
     aggregation: off by default.
     correction_steps: r of `correction_targets`: each expert step removes
       1 / r of the ego's offset from the log.
+    correction_max_accel: m/s^2; the correction labels change the ego's
+      speed by at most this (0 = off; `correction_step`).
   """
 
   frames_per_scenario: int = 1
@@ -179,6 +181,7 @@ class SampleConfig:
   perturbation: PerturbationConfig = PerturbationConfig()
   aggregation: AggregationConfig = AggregationConfig()
   correction_steps: int = 10
+  correction_max_accel: float = 0.0
 
   def __post_init__(self):
     if self.frames_per_scenario < 1:
@@ -190,6 +193,9 @@ class SampleConfig:
     if self.correction_steps < 1:
       raise ValueError(f'data.correction_steps={self.correction_steps}: '
                        'expected >= 1')
+    if self.correction_max_accel < 0:
+      raise ValueError('data.correction_max_accel='
+                       f'{self.correction_max_accel}: expected >= 0 (0 = off)')
     if self.perturbation.probability > 0 and (
         self.perturbation.drift_steps > lo):
       raise ValueError(f'data.perturbation.drift_steps='
@@ -336,15 +342,18 @@ def _clip(step, space: actions_lib.ActionSpace):
 
 
 def correction_step(ego: datatypes.Trajectory, log_sdc: datatypes.Trajectory,
-                    t, space: actions_lib.ActionSpace, correction_steps: int
-                    ) -> jax.Array:
+                    t, space: actions_lib.ActionSpace, correction_steps: int,
+                    max_accel: float = 0.0) -> jax.Array:
   """The expert's step `[3]` (raw DeltaLocal) from `ego` (scalar fields) at
   frame t back toward the SDC's log (`log_sdc`, fields `[T]`).
 
   The ego's offset from the logged pose at t, in that pose's frame
   (longitudinal, lateral, yaw), shrinks by 1 / `correction_steps`: the
   target is the logged pose at t + 1 carrying the rest of the offset. On
-  the log the step is the log's own. Clipped to the action ranges.
+  the log the step is the log's own. Clipped to the action ranges, and with
+  `max_accel` (m/s^2, 0 = off) dx to within max_accel dt^2 of the ego's
+  own last step (its speed x dt): DeltaLocal has no inertia, so without it
+  the label does not depend on the ego's speed at all.
   """
   last = log_sdc.x.shape[-1] - 1
   here = _frame(log_sdc, jnp.minimum(t, last))
@@ -359,18 +368,27 @@ def correction_step(ego: datatypes.Trajectory, log_sdc: datatypes.Trajectory,
       x=there.x + keep * (c * lon - s * lat),
       y=there.y + keep * (s * lon + c * lat),
       yaw=datatypes.wrap_yaw(there.yaw + keep * dyaw))
-  return _clip(DeltaLocal().inverse(ego, target).data, space)
+  step = _clip(DeltaLocal().inverse(ego, target).data, space)
+  if not max_accel:
+    return step
+  dt = DeltaLocal().dt
+  moved = jnp.hypot(ego.vel_x, ego.vel_y) * dt
+  reach = max_accel * dt * dt
+  dx = jnp.clip(step[0], moved - reach, moved + reach)
+  return _clip(step.at[0].set(dx), space)
 
 
 def correction_targets(ego: datatypes.Trajectory,
                        log_sdc: datatypes.Trajectory, t,
                        space: actions_lib.ActionSpace,
-                       correction_steps: int) -> jax.Array:
+                       correction_steps: int,
+                       max_accel: float = 0.0) -> jax.Array:
   """`[H, 3]` raw: H chained `correction_step`s from `ego` at frame t (each
   from the pose the previous one reaches under DeltaLocal)."""
 
   def one(ego, k):
-    step = correction_step(ego, log_sdc, t + k, space, correction_steps)
+    step = correction_step(ego, log_sdc, t + k, space, correction_steps,
+                           max_accel)
     moved = DeltaLocal().forward(
         dynamics_base.Action(data=step, valid=jnp.ones((1,), bool)), ego)
     return moved, step
@@ -444,7 +462,8 @@ def _perturbed_state(scenario: TrainingScenario, t0, rng,
 
   def correct(i, state):
     step = correction_step(_ego(state), log_sdc, state.timestep, space,
-                           config.correction_steps)
+                           config.correction_steps,
+                           config.correction_max_accel)
     moved = env.step(state, dynamics_base.Action.create(step), _DRIVE_SIM)
     # Past `steps` the state stays where the correction left it.
     return jax.tree.map(lambda new, old: jnp.where(i < steps, new, old),
@@ -480,7 +499,8 @@ def _labelled(scenario: TrainingScenario, state: SimulatorState, t, off_log,
       scenario.log_trajectory, sdc, t, space.horizon)
   corrected = correction_targets(
       _ego(state), _sdc_frames(scenario.log_trajectory, sdc), t, space,
-      config.correction_steps)
+      config.correction_steps,
+      config.correction_max_accel)
   targets = jnp.where(off_log & mask[:, None], corrected, targets)
   observation = tokenize.tokenize(state, scenario.static, config.tokenizer)
   normalized = actions_lib.normalize(targets, space, clip=True)

@@ -180,7 +180,8 @@ def sample_config(data: ml_collections.ConfigDict,
   """The samples of a config's `data` section, tokenized by `tokenizer`
   and encoded in `action_space` (the config's `tokenizer` and
   `planner.action`, converted by the caller). Fields an older config.json
-  lacks (`aggregation`, `correction_steps`, `perturbation.drift_steps`)
+  lacks (`aggregation`, `correction_steps`, `correction_max_accel`,
+  `perturbation.drift_steps`)
   take the dataclasses' defaults: aggregation off, and with perturbation
   off (those configs' `probability` 0) the samples are the log replay's,
   key for key."""
@@ -195,7 +196,10 @@ def sample_config(data: ml_collections.ConfigDict,
       aggregation=samples_lib.AggregationConfig(
           **({} if aggregation is None else aggregation.to_dict())),
       correction_steps=int(data.get('correction_steps',
-                                    samples_lib.SampleConfig.correction_steps)))
+                                    samples_lib.SampleConfig.correction_steps)),
+      correction_max_accel=float(data.get(
+          'correction_max_accel',
+          samples_lib.SampleConfig.correction_max_accel)))
 
 
 def check_config(config: ml_collections.ConfigDict) -> None:

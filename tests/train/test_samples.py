@@ -348,6 +348,26 @@ def test_perturbed_starts_drift_where_the_policy_starts(batch):
                   np.asarray(from_log.targets[b])).max() > 1e-3
 
 
+def test_max_accel_keeps_the_labels_within_reach_of_the_egos_speed(batch):
+  """An ego at rest behind a log that drives on: without the limit the
+  first label steps at the log's pace; with `max_accel` it moves off at
+  most max_accel dt^2, and every later step changes dx by at most that."""
+  scenario = _scenario(batch, 0)
+  log_sdc, _ = _sdc_log(scenario)
+  t = 40
+  ego = jax.tree.map(lambda a: jnp.asarray(a[t]), log_sdc)
+  ego = ego.replace(vel_x=jnp.float32(0.0), vel_y=jnp.float32(0.0))
+  space = dataclasses.replace(SPACE, horizon=5)
+  label = jax.jit(samples_lib.correction_targets, static_argnums=(3, 4, 5))
+  free = np.asarray(label(ego, _sdc_log_jnp(scenario), t, space, 10, 0.0))
+  limited = np.asarray(label(ego, _sdc_log_jnp(scenario), t, space, 10,
+                             4.0))
+  reach = 4.0 * 0.1 * 0.1
+  assert free[0, 0] > 2 * reach  # the log moves: the free label jumps
+  assert 0 < limited[0, 0] <= reach + 1e-6
+  assert np.all(np.abs(np.diff(limited[:, 0])) <= reach + 1e-5)
+
+
 def test_aggregation_needs_a_policy(batch):
   config = samples_lib.SampleConfig(
       frames_per_scenario=2,
@@ -366,6 +386,7 @@ def test_aggregation_needs_a_policy(batch):
                                                     rollout_steps=12)),
      'rollout_steps'),
     (dict(correction_steps=0), 'correction_steps'),
+    (dict(correction_max_accel=-1.0), 'correction_max_accel'),
     (dict(aggregation=samples_lib.AggregationConfig(
         frames=1, perturbed_starts=True)), 'perturbation.probability'),
     (dict(perturbation=samples_lib.PerturbationConfig(probability=0.5),
