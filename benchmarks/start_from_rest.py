@@ -123,8 +123,8 @@ def main(argv=None) -> None:
                       help='read only the first this many (0: all)')
   parser.add_argument('--frames', type=int, nargs='+', default=[10, 15])
   parser.add_argument('--seed', type=int, default=0)
-  parser.add_argument('--ego-speed', type=float, default=None,
-                      help='m/s: plan with the ego\'s speed set to this '
+  parser.add_argument('--ego-speed', type=float, nargs='+', default=None,
+                      help='m/s: plan with the ego\'s speed set to each '
                       '(default: the logged 0)')
   parser.add_argument('--out',
                       default='benchmarks/results/start_from_rest.json')
@@ -132,17 +132,21 @@ def main(argv=None) -> None:
   scenarios = at_rest_scenarios(args.data, args.max_scenarios)
   results = {}
   print(f'{len(scenarios)} scenarios whose SDC starts at rest ({args.data})')
-  print('| checkpoint | frame | median dx (m/step) | mean dx | share > '
-        f'{MOVING_STEP} | log mean dx |')
-  print('|---|---|---|---|---|---|')
+  speeds = args.ego_speed or [None]
+  print('| checkpoint | frame | ego speed (m/s) | median dx (m/step) | '
+        f'mean dx | share > {MOVING_STEP} | log mean dx |')
+  print('|---|---|---|---|---|---|---|')
   for path in args.checkpoint:
-    steps = first_steps(path, scenarios, args.frames, args.seed,
-                        args.ego_speed)
-    results[path] = {str(t): summary(s) for t, s in steps.items()}
-    for t, row in results[path].items():
-      print(f"| {path} | {t} | {row['median_dx']:.3f} | "
-            f"{row['mean_dx']:.3f} | {row['share_moving']:.2f} | "
-            f"{row['log_mean_dx']:.3f} |")
+    results[path] = {}
+    for speed in speeds:
+      steps = first_steps(path, scenarios, args.frames, args.seed, speed)
+      label = 'logged' if speed is None else f'{speed:g}'
+      for t, row in steps.items():
+        row = summary(row)
+        results[path][f'frame {t}, ego speed {label}'] = row
+        print(f"| {path} | {t} | {label} | {row['median_dx']:.3f} | "
+              f"{row['mean_dx']:.3f} | {row['share_moving']:.2f} | "
+              f"{row['log_mean_dx']:.3f} |")
   write_results(args.out, {'data': args.data, 'frames': args.frames,
                            'ego_speed': args.ego_speed,
                            'moving_step': MOVING_STEP, 'results': results})
