@@ -118,7 +118,8 @@ def get_config(kind: str = 'consistency',
   config.data.correction_steps = samples.correction_steps
   # m/s^2 (0 = off): the labels change the ego's speed by at most this a
   # step, so that they depend on the ego's own speed (DeltaLocal has no
-  # inertia; docs/results/collisions.md).
+  # inertia). Off: its one run (4.0) did not make the planner read its
+  # speed and left the road more (docs/results/collisions.md).
   config.data.correction_max_accel = samples.correction_max_accel
   # Ego start perturbation: a biased drift of `drift_steps` clipped
   # DeltaLocal steps from the log, then 0..max_correction_steps expert
