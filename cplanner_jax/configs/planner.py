@@ -30,6 +30,11 @@ def get_config(size: str = 'paper') -> ml_collections.ConfigDict:
   config = ml_collections.ConfigDict()
   config.size = size
   config.kind = 'consistency'  # One of KINDS.
+  # The ego token's speed, projected and added to the route feature that
+  # conditions every decoder. Off: the paper conditions on the timestep and
+  # the route only; an option for the at-rest failures of
+  # docs/results/collisions.md. A config.json without the field: off.
+  config.ego_speed_condition = False
 
   # BERT-style scene encoder (post-LN). Paper: the baselines' bert-mini,
   # 4 layers, width 256, 4 heads, FFN 1024, GELU, dropout 0.1.

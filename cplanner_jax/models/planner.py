@@ -36,11 +36,16 @@ from cplanner_jax.models.encoder import SceneEncoder
 from cplanner_jax.models.route import RouteEncoder
 from cplanner_jax.models import token_budget
 from cplanner_jax.tokenize.config import TokenizerConfig
+from cplanner_jax.tokenize.layouts import TokenType
 from cplanner_jax.tokenize.tokens import Observation
 
 KINDS = methods.KINDS
 GENERATIVE_KINDS = methods.GENERATIVE_KINDS
 REGRESSION_KINDS = methods.REGRESSION_KINDS
+
+
+# The default layout's speed feature (`[x, y, w, h, yaw, speed]`).
+SPEED_COLUMN = 5
 
 
 @struct.dataclass
@@ -73,6 +78,11 @@ class Planner(nn.Module):
     action_space: horizon and normalisation (`actions.ActionSpace`).
     tokenizer: the layout of the observations (the token budget reads
       token positions in metres).
+    ego_speed_embed: None, or a `nn.Dense` to the decoder width whose
+      projection of the ego token's speed feature is added to the route
+      feature, the condition every decoder reads (`planner.
+      ego_speed_condition`, off by default: the paper's condition is the
+      timestep and the route; docs/results/collisions.md).
 
   `make_planner` builds it from a planner config: no attribute has a
   default, so no size or setting is written here a second time.
@@ -84,6 +94,7 @@ class Planner(nn.Module):
   decoder: nn.Module
   action_space: actions_lib.ActionSpace
   tokenizer: TokenizerConfig
+  ego_speed_embed: nn.Module | None
 
   def encode(self, observation: Observation,
              deterministic: bool = True) -> SceneEncoding:
@@ -134,6 +145,11 @@ class Planner(nn.Module):
                                      observation.mask, deterministic)
     route_feature = self.route_encoder(observation.route,
                                        observation.route_mask)
+    if self.ego_speed_embed is not None:
+      is_ego = observation.types == TokenType.EGO
+      speed = jnp.sum(jnp.where(is_ego, observation.tokens[..., SPEED_COLUMN],
+                                0.0), axis=-1)
+      route_feature = route_feature + self.ego_speed_embed(speed[..., None])
     return SceneEncoding(tokens=tokens, mask=mask, cls=cls,
                          route_feature=route_feature)
 
@@ -223,8 +239,16 @@ def make_planner(config: Any,
   else:
     decoder = PlanTHead(action_space=space,
                         gru_width=config.plant.gru_width)
+  ego_speed_embed = None
+  if config.get('ego_speed_condition', False):
+    if tokenizer.layout != 'default':
+      raise ValueError('planner.ego_speed_condition reads the default '
+                       f'layout\'s ego token; tokenizer.layout is '
+                       f'{tokenizer.layout!r}')
+    ego_speed_embed = nn.Dense(d.width, name='ego_speed_embed')
   return Planner(kind=kind, encoder=encoder, route_encoder=route_encoder,
-                 decoder=decoder, action_space=space, tokenizer=tokenizer)
+                 decoder=decoder, action_space=space, tokenizer=tokenizer,
+                 ego_speed_embed=ego_speed_embed)
 
 
 def example_observation(batch_shape: tuple[int, ...] = (),

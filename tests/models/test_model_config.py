@@ -6,6 +6,8 @@ import json
 import pathlib
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 import pytest
 
 from cplanner_jax import config_files
@@ -14,6 +16,8 @@ from cplanner_jax.configs import planner as planner_config
 from cplanner_jax.models import ActionSpace
 from cplanner_jax.models import example_observation
 from cplanner_jax.models import make_planner
+from cplanner_jax.models import planner as planner_lib
+from cplanner_jax.tokenize import layouts
 from cplanner_jax import model_summary
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -101,3 +105,46 @@ def test_summary_prints_every_kind(capsys):
     # layer's work on the other tokens: the step can cost less than encode.
     assert values['flops_step'] > 0.9 * values['flops_encode']
   assert 'consistency' in model_summary._format(numbers, 'tiny')
+
+
+@pytest.mark.parametrize('kind', ['consistency', 'mlp'])
+def test_ego_speed_condition_is_opt_in_and_reads_the_egos_speed(kind):
+  """Off (the default) the parameter tree is the paper's; on, it gains one
+  Dense that adds the ego token's speed to the decoder's condition."""
+  config = planner_config.get_config('tiny')
+  config.kind = kind
+  observation = example_observation((2,))
+  types = np.zeros(observation.types.shape, np.int32)
+  types[:, 0] = layouts.TokenType.EGO
+  observation = observation.replace(types=jnp.asarray(types))
+  key = jax.random.key(0)
+  assert 'ego_speed_embed' not in make_planner(config).init(
+      key, observation)['params']
+  config.ego_speed_condition = True
+  planner = make_planner(config)
+  params = planner.init(key, observation)['params']
+  assert 'ego_speed_embed' in params
+  # AdaLN-Zero starts the DiT at a zero output, whatever its condition:
+  # move every weight off its initialisation, the Dense's bias kept at 0.
+  leaves, tree = jax.tree.flatten(params)
+  noise = jax.random.split(jax.random.key(1), len(leaves))
+  params = jax.tree.unflatten(tree, [
+      p + 0.1 * jax.random.normal(k, p.shape) for p, k in zip(leaves, noise)])
+  embed = {**params['ego_speed_embed'],
+           'bias': jnp.zeros_like(params['ego_speed_embed']['bias'])}
+  params = {**params, 'ego_speed_embed': embed}
+  without = {**params, 'ego_speed_embed': jax.tree.map(jnp.zeros_like,
+                                                       embed)}
+
+  def outputs(speed):
+    tokens = np.asarray(observation.tokens).copy()
+    tokens[:, 0, planner_lib.SPEED_COLUMN] = speed
+    obs = observation.replace(tokens=jnp.asarray(tokens))
+    return [np.asarray(planner.apply({'params': p}, obs))
+            for p in (params, without)]
+
+  # At speed 0 the Dense adds its bias, 0; at 0.3 (9 m/s) its kernel's
+  # projection of the speed.
+  np.testing.assert_allclose(*outputs(0.0), atol=1e-6)
+  with_dense, without_dense = outputs(0.3)
+  assert np.abs(with_dense - without_dense).max() > 1e-4
