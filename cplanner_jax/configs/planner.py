@@ -32,8 +32,9 @@ def get_config(size: str = 'paper') -> ml_collections.ConfigDict:
   config.kind = 'consistency'  # One of KINDS.
   # The ego token's speed, projected and added to the route feature that
   # conditions every decoder. Off: the paper conditions on the timestep and
-  # the route only; an option for the at-rest failures of
-  # docs/results/collisions.md. A config.json without the field: off.
+  # the route only; tried once for the at-rest failures of
+  # docs/results/collisions.md (no better). A config.json without the
+  # field: off.
   config.ego_speed_condition = False
 
   # BERT-style scene encoder (post-LN). Paper: the baselines' bert-mini,
