@@ -74,10 +74,11 @@ def with_ego_speed(state, speed):
 
 
 def first_steps(path: str, scenarios: list, frames, seed: int,
-                ego_speed: float | None = None) -> dict:
-  """{frame: {'planner': dx [S], 'log': dx [S]}} for one checkpoint; with
-  `ego_speed` the planner plans from the same states with the ego's speed
-  set to that (does its first step follow its own speed?)."""
+                ego_speeds=(None,)) -> dict:
+  """{(frame, ego speed): {'planner': dx [S], 'log': dx [S]}} for one
+  checkpoint, loaded and compiled once; an ego speed of None plans from the
+  logged state, a number from the same state with the ego's speed set to it
+  (does the first step follow the ego's own speed?)."""
   planner, params, _ = checkpoint_lib.load_planner(path, '--checkpoint')
   learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
       'name': planner.kind, 'checkpoint': path, 'steps': None,
@@ -87,10 +88,10 @@ def first_steps(path: str, scenarios: list, frames, seed: int,
   batch = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *stored)
   keys = jax.random.split(jax.random.key(seed), len(scenarios))
 
-  def plan(scenario, key, t):
+  def plan(scenario, key, t, speed, set_speed):
     state = samples_lib.log_replay_state(scenario, t)
-    if ego_speed is not None:
-      state = with_ego_speed(state, ego_speed)
+    if set_speed:
+      state = with_ego_speed(state, speed)
     observation = tokenize.tokenize(state, scenario.static,
                                     planner.tokenizer)
     sdc = jnp.argmax(scenario.object_metadata.is_sdc)
@@ -98,11 +99,17 @@ def first_steps(path: str, scenarios: list, frames, seed: int,
         scenario.log_trajectory, sdc, t, 1)
     return learned.policy(params, observation, key).data[0], logged[0, 0]
 
-  run = jax.jit(jax.vmap(plan, in_axes=(0, 0, None)))
+  # One program for the logged speed and one for every set speed.
+  run = jax.jit(jax.vmap(plan, in_axes=(0, 0, None, None, None)),
+                static_argnums=4)
   out = {}
-  for t in frames:
-    planned, logged = run(batch, keys, jnp.int32(t))
-    out[t] = {'planner': np.asarray(planned), 'log': np.asarray(logged)}
+  for speed in ego_speeds:
+    for t in frames:
+      planned, logged = run(batch, keys, jnp.int32(t),
+                            jnp.float32(0.0 if speed is None else speed),
+                            speed is not None)
+      out[t, speed] = {'planner': np.asarray(planned),
+                       'log': np.asarray(logged)}
   return out
 
 
@@ -138,15 +145,14 @@ def main(argv=None) -> None:
   print('|---|---|---|---|---|---|---|')
   for path in args.checkpoint:
     results[path] = {}
-    for speed in speeds:
-      steps = first_steps(path, scenarios, args.frames, args.seed, speed)
+    steps = first_steps(path, scenarios, args.frames, args.seed, speeds)
+    for (t, speed), row in steps.items():
       label = 'logged' if speed is None else f'{speed:g}'
-      for t, row in steps.items():
-        row = summary(row)
-        results[path][f'frame {t}, ego speed {label}'] = row
-        print(f"| {path} | {t} | {label} | {row['median_dx']:.3f} | "
-              f"{row['mean_dx']:.3f} | {row['share_moving']:.2f} | "
-              f"{row['log_mean_dx']:.3f} |")
+      row = summary(row)
+      results[path][f'frame {t}, ego speed {label}'] = row
+      print(f"| {path} | {t} | {label} | {row['median_dx']:.3f} | "
+            f"{row['mean_dx']:.3f} | {row['share_moving']:.2f} | "
+            f"{row['log_mean_dx']:.3f} |")
   write_results(args.out, {'data': args.data, 'frames': args.frames,
                            'ego_speed': args.ego_speed,
                            'moving_step': MOVING_STEP, 'results': results})

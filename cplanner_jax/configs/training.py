@@ -145,8 +145,9 @@ def get_config(kind: str = 'consistency',
   # to the rest: at `frames_per_scenario` 1 (the default) no sample is
   # perturbed, unless `perturbed_starts` lets the perturbation's drift move
   # where the rollouts start (off: its one run left the road more, OR 9.0
-  # against 0.5 on the selection split, docs/training_recipe.md). `AggregationConfig`'s fields, off
-  # (frames 0) unless a config turns it on; params 'ema' | 'current'.
+  # against 0.5 on the selection split, docs/training_recipe.md).
+  # `AggregationConfig`'s fields, off (frames 0) unless a config turns it
+  # on; params 'ema' | 'current'.
   config.data.aggregation = config_files.config_dict_from(
       dataclasses.replace(samples.aggregation, frames=1))
 

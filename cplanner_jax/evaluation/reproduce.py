@@ -204,9 +204,9 @@ _LOWER_IS_BETTER = ('OR', 'CR', 'failure')
 def verdicts(result: dict, metrics=('OR', 'CR', 'PR')) -> dict:
   """Per metric, the best learned method where it beats every other by more
   than twice the larger of the two stds, else the tie of the methods within
-  that margin of the best; 'behind' lists the others. Only rows of two or more training runs are
-  candidates: one run has no training-seed spread to compare against
-  (reference policies have none either)."""
+  that margin of the best; 'behind' lists the others. Only rows of two or
+  more training runs are candidates: one run has no training-seed spread to
+  compare against (reference policies have none either)."""
   rows = {name: row for name, row in result['methods'].items()
           if row['status'] == 'run' and row['size'] != 'reference' and
           len(row.get('per_training_seed', ())) >= 2}
