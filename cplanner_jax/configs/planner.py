@@ -127,4 +127,10 @@ def action_config(space: actions_lib.ActionSpace
   # sets each method's own (`methods.Method.compand`: dy for diffusion). A
   # config.json without the field: none.
   config.compand = space.compand
+  # dx as its residual from the ego's speed x dt (models/actions.py), on
+  # `residual_range` (m per step) instead of dx's range: the planner then
+  # keeps its speed unless the scene says otherwise. False here; the
+  # training config owns the recipe's choice.
+  config.residual = space.residual
+  config.residual_range = space.residual_range
   return config

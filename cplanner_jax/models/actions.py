@@ -35,6 +35,17 @@ dimension is encoded as SIGMA_DATA asinh(s / SIGMA_DATA) of its
 standardised value s: the identity to first order near 0 (the logged
 steps keep their resolution), logarithmic beyond (a correction of 13 is
 about 2). Decoding applies the inverse (sinh) before the standardisation's.
+
+The speed residual (`residual`, off by default): dx is encoded as its
+difference from the constant-velocity step, the ego's current speed x dt,
+on its own range (`residual_range`); the encoders take that speed
+(`ego_speed`, m/s, the observation's: `tokenize.ego_speed`). DeltaLocal has
+no inertia, so on absolute dx a planner trained on the states it reaches
+itself drops its own speed and regresses every dx toward the mean: it
+creeps out of queues at rest and runs slow at speed (docs/results/
+collisions.md). On the residual its speed is the prior and the network
+predicts the change. The executed dx is clipped to `low`/`high` after the
+speed is added back.
 """
 
 from __future__ import annotations
@@ -76,6 +87,9 @@ class ActionSpace:
       horizon step shares them.
     compand: names (of `NAMES`) of the dimensions encoded through
       SIGMA_DATA asinh(. / SIGMA_DATA) after the standardisation; () = none.
+    residual: dx is encoded as dx - ego speed x dt (the module docstring).
+    residual_range: (low, high) m per step of that residual, which maps
+      onto [-1, 1] in place of dx's `low`/`high` when `residual` is on.
   """
 
   horizon: int = 1
@@ -84,6 +98,8 @@ class ActionSpace:
   mean: tuple[float, float, float] | None = None
   std: tuple[float, float, float] | None = None
   compand: tuple[str, ...] = ()
+  residual: bool = False
+  residual_range: tuple[float, float] = (-0.6, 0.6)
 
   def __post_init__(self):
     if (not all(name in NAMES for name in self.compand) or
@@ -97,6 +113,10 @@ class ActionSpace:
     if not all(h > l for l, h in zip(self.low, self.high)):
       raise ValueError(f'action ranges must have high > low, got '
                        f'low={self.low}, high={self.high}')
+    if len(self.residual_range) != 2 or not (
+        self.residual_range[1] > self.residual_range[0]):
+      raise ValueError(f'action.residual_range={self.residual_range}: '
+                       'expected (low, high) with high > low')
     if (self.mean is None) != (self.std is None):
       raise ValueError('action.mean and action.std: give both or neither, '
                        f'got mean={self.mean}, std={self.std}')
@@ -133,17 +153,38 @@ class ActionSpace:
         config.get('mean') is not None or config.get('std') is not None):
       stats = {name: None if config.get(name) is None else
                tuple(float(v) for v in config[name]) for name in stats}
+    residual = {}
+    if config.get('residual') is not None:  # absent before the option
+      residual = {'residual': bool(config['residual']),
+                  'residual_range': tuple(
+                      float(v) for v in config['residual_range'])}
     return cls(horizon=int(config['horizon']),
                low=tuple(float(ranges[n][0]) for n in NAMES),
                high=tuple(float(ranges[n][1]) for n in NAMES),
                compand=tuple(str(n) for n in (config.get('compand') or ())),
-               **stats)
+               **stats, **residual)
 
 
 def _affine(space: ActionSpace):
+  """(centre, half range) `[3]` of what is encoded (dx's residual range
+  under `residual`)."""
   low = np.asarray(space.low, np.float32)
   high = np.asarray(space.high, np.float32)
-  return (high + low) / 2, (high - low) / 2  # centre, half range
+  if space.residual:
+    low[0], high[0] = space.residual_range
+  return (high + low) / 2, (high - low) / 2
+
+
+def _speed_step(space: ActionSpace, ego_speed) -> jax.Array:
+  """The constant-velocity step `[..., 3]` (ego_speed x dt, 0, 0) that a
+  `residual` space encodes dx relative to; `ego_speed` broadcasts against
+  the actions' leading dims `[...]`."""
+  if ego_speed is None:
+    raise ValueError('action.residual: encoding an action needs the ego\'s '
+                     'speed (ego_speed=, m/s; tokenize.ego_speed)')
+  dx = jnp.asarray(ego_speed, jnp.float32) * np.float32(DeltaLocal().dt)
+  zeros = jnp.zeros_like(dx)
+  return jnp.stack([dx, zeros, zeros], axis=-1)
 
 
 def _standardization(space: ActionSpace):
@@ -187,7 +228,7 @@ def unstandardize(encoded: jax.Array, space: ActionSpace) -> jax.Array:
 
 
 def normalize(actions: jax.Array, space: ActionSpace = ActionSpace(), *,
-              clip: bool = False) -> jax.Array:
+              clip: bool = False, ego_speed=None) -> jax.Array:
   """Raw steps `[..., 3]` (m, m, rad) -> the model's encoding `[..., 3]`:
   onto [-1, 1] on the ranges, then `standardize`d if `space` has
   statistics.
@@ -195,28 +236,41 @@ def normalize(actions: jax.Array, space: ActionSpace = ActionSpace(), *,
   Not clipped by default: a logged step outside the ranges (e.g. a yaw jump
   of a standing car) maps outside [-1, 1], and the training pipeline decides
   whether to clip or mask it. `clip=True` clips to [-1, 1] on the ranges
-  (before the standardisation).
+  (before the standardisation). A `residual` space needs `ego_speed` (m/s,
+  broadcasting against `[...]`) and encodes dx - ego_speed x dt.
   """
   centre, half = _affine(space)
-  out = (jnp.asarray(actions, jnp.float32) - centre) / half
+  actions = jnp.asarray(actions, jnp.float32)
+  if space.residual:
+    actions = actions - _speed_step(space, ego_speed)
+  out = (actions - centre) / half
   return standardize(jnp.clip(out, -1.0, 1.0) if clip else out, space)
 
 
 def denormalize(normalized: jax.Array, space: ActionSpace = ActionSpace(), *,
-                clip: bool = True) -> jax.Array:
+                clip: bool = True, ego_speed=None) -> jax.Array:
   """The model's encoding `[..., 3]` -> raw steps `[..., 3]` (m, m, rad).
 
   Clipped to [-1, 1] on the ranges first by default (after undoing the
   standardisation): a sample beyond the training range (a one-step
   consistency sample is not bounded) is executed at the range's edge, never
   beyond it. `clip=False` is the inverse of `normalize` (exact without
-  statistics, to float32 rounding with them).
+  statistics, to float32 rounding with them). A `residual` space adds
+  `ego_speed` x dt back to dx and, with `clip`, clips the sum to dx's
+  `low`/`high` as well.
   """
   centre, half = _affine(space)
   normalized = unstandardize(normalized, space)
   if clip:
     normalized = jnp.clip(normalized, -1.0, 1.0)
-  return normalized * half + centre
+  actions = normalized * half + centre
+  if not space.residual:
+    return actions
+  actions = actions + _speed_step(space, ego_speed)
+  if clip:
+    actions = jnp.clip(actions, np.asarray(space.low, np.float32),
+                       np.asarray(space.high, np.float32))
+  return actions
 
 
 def flatten(actions: jax.Array) -> jax.Array:

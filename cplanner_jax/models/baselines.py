@@ -71,7 +71,12 @@ class _GRUStep(nn.Module):
     hidden, waypoint = carry
     hidden, _ = nn.GRUCell(self.gru_width, name='gru')(hidden, waypoint)
     delta = nn.Dense(actions_lib.ACTION_DIM, name='output')(hidden)
-    step = actions_lib.denormalize(delta, self.action_space, clip=False)
+    # Under `action.residual` the head does not see the ego's speed: its
+    # waypoints are composed from the residual steps, i.e. relative to
+    # driving on at constant speed.
+    step = actions_lib.denormalize(
+        delta, self.action_space, clip=False,
+        ego_speed=0.0 if self.action_space.residual else None)
     return (hidden, compose_step(waypoint, step)), delta
 
 

@@ -36,16 +36,12 @@ from cplanner_jax.models.encoder import SceneEncoder
 from cplanner_jax.models.route import RouteEncoder
 from cplanner_jax.models import token_budget
 from cplanner_jax.tokenize.config import TokenizerConfig
-from cplanner_jax.tokenize.layouts import TokenType
+from cplanner_jax.tokenize import tokens as tokens_lib
 from cplanner_jax.tokenize.tokens import Observation
 
 KINDS = methods.KINDS
 GENERATIVE_KINDS = methods.GENERATIVE_KINDS
 REGRESSION_KINDS = methods.REGRESSION_KINDS
-
-
-# The default layout's speed feature (`[x, y, w, h, yaw, speed]`).
-SPEED_COLUMN = 5
 
 
 @struct.dataclass
@@ -146,9 +142,9 @@ class Planner(nn.Module):
     route_feature = self.route_encoder(observation.route,
                                        observation.route_mask)
     if self.ego_speed_embed is not None:
-      is_ego = observation.types == TokenType.EGO
-      speed = jnp.sum(jnp.where(is_ego, observation.tokens[..., SPEED_COLUMN],
-                                0.0), axis=-1)
+      # On the default layout's scale (speed / speed_scale).
+      speed = tokens_lib.ego_speed(observation, self.tokenizer) / (
+          self.tokenizer.speed_scale)
       route_feature = route_feature + self.ego_speed_embed(speed[..., None])
     return SceneEncoding(tokens=tokens, mask=mask, cls=cls,
                          route_feature=route_feature)

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from cplanner_jax import generative
+from cplanner_jax import tokenize
 from cplanner_jax.models import Planner
 from cplanner_jax.models import actions as actions_lib
 from cplanner_jax.models.planner import GENERATIVE_KINDS
@@ -145,8 +146,10 @@ def choose_action(planner: Planner, observation: Observation,
   `candidates [..., K, H, 2]` and the executed `plan [..., H, 2]`, for
   rendering (unused outputs cost nothing in a jitted rollout).
   """
+  speed = tokenize.ego_speed(observation, planner.tokenizer)
   plans = actions_lib.denormalize(actions_lib.unflatten(normalized),
-                                  planner.action_space)
+                                  planner.action_space,
+                                  ego_speed=speed[..., None, None])
   if plans.shape[-3] > 1:
     plan = candidates_lib.select_plan(observation, plans, planner.tokenizer,
                                       config.candidate_cost)

@@ -20,6 +20,7 @@ from cplanner_jax.tokenize.static import TokenizerStatic
 from cplanner_jax.tokenize.static import build_static
 from cplanner_jax.tokenize.static import build_static_batch
 from cplanner_jax.tokenize.tokens import Observation
+from cplanner_jax.tokenize.tokens import ego_speed
 from cplanner_jax.tokenize.tokens import make_observation_fn
 from cplanner_jax.tokenize.tokens import raw_tokens
 from cplanner_jax.tokenize.tokens import tokenize

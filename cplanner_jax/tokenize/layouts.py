@@ -91,6 +91,11 @@ OBJECT_TO_TOKEN_TYPE = np.array([
 assert len(OBJECT_TO_TOKEN_TYPE) == len(ObjectType.NAMES)
 
 
+# The speed column of neighbour and ego rows, in both layouts' feature
+# columns ([x, y, w, h, yaw, speed]; 'latentdriver' puts its type first).
+SPEED_COLUMN = 5
+
+
 class LatentDriverType:
   """'latentdriver' layout token types (its column 0)."""
 

@@ -357,6 +357,18 @@ def raw_tokens(observation: Observation,
   return tokens, route
 
 
+def ego_speed(observation: Observation,
+              config: TokenizerConfig = TokenizerConfig()) -> jax.Array:
+  """`[...]` the ego's speed (m/s) as its token carries it (0 where the
+  ego is masked): what a policy may know of its own speed."""
+  tokens, _ = raw_tokens(observation, config)
+  ego_type = (LatentDriverType.EGO if config.layout == 'latentdriver' else
+              TokenType.EGO)
+  is_ego = observation.types == ego_type
+  return jnp.sum(jnp.where(is_ego, tokens[..., layouts.SPEED_COLUMN], 0.0),
+                 axis=-1)
+
+
 def make_observation_fn(static: TokenizerStatic,
                         config: TokenizerConfig = TokenizerConfig()
                         ) -> Callable[[SimulatorState], Observation]:

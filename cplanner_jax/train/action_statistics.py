@@ -5,7 +5,8 @@
 `planner.action.standardize` (the default) asks the trainer to encode
 actions at mean 0 and std sigma_data per dimension (`models/actions.py`).
 The mean and std are those of the range-normalised (clipped to [-1, 1], as
-the training targets are) logged expert steps of the SDC at every frame the
+the training targets are; under `action.residual` dx relative to the logged
+speed) logged expert steps of the SDC at every frame the
 samples may be drawn at (`data.frame_range`, steps with both frames valid),
 over every scenario of the training split: the targets the planner would
 see without perturbation. They are computed once per dataset and cached in
@@ -53,13 +54,18 @@ def step_targets(log_trajectory, is_sdc, frame_range: tuple[int, int],
 
   def one(log, sdc, t):
     targets, mask = actions_lib.expert_action_targets(log, sdc, t, 1)
-    return targets[0], mask[0]
+    # The logged speed: what the ego token shows on a log-replay state.
+    speed = jnp.hypot(log.vel_x[sdc, t], log.vel_y[sdc, t])
+    return targets[0], mask[0], speed
 
   per_frame = jax.vmap(one, in_axes=(None, None, 0))
-  targets, mask = jax.vmap(per_frame, in_axes=(0, 0, None))(
+  targets, mask, speed = jax.vmap(per_frame, in_axes=(0, 0, None))(
       log_trajectory, sdc, frames)
-  ranges = actions_lib.ActionSpace(low=space.low, high=space.high)
-  return actions_lib.normalize(targets, ranges, clip=True), mask
+  ranges = actions_lib.ActionSpace(low=space.low, high=space.high,
+                                   residual=space.residual,
+                                   residual_range=space.residual_range)
+  return actions_lib.normalize(targets, ranges, clip=True,
+                               ego_speed=speed), mask
 
 
 def moments(values: np.ndarray
@@ -83,6 +89,8 @@ def _cache_path(builder: dataset_lib.ScenarioDatasetBuilder, split: str,
                 frame_range, space: actions_lib.ActionSpace) -> pathlib.Path:
   spec = {'split': split, 'frame_range': [int(f) for f in frame_range],
           'low': list(space.low), 'high': list(space.high)}
+  if space.residual:  # absent otherwise: older caches keep their keys
+    spec['residual_range'] = list(space.residual_range)
   digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode())
   return (pathlib.Path(str(builder.data_dir)) /
           f'{CACHE_PREFIX}-{digest.hexdigest()[:12]}.json')

@@ -503,8 +503,16 @@ def _labelled(scenario: TrainingScenario, state: SimulatorState, t, off_log,
       config.correction_max_accel)
   targets = jnp.where(off_log & mask[:, None], corrected, targets)
   observation = tokenize.tokenize(state, scenario.static, config.tokenizer)
-  normalized = actions_lib.normalize(targets, space, clip=True)
-  return observation, normalized, mask
+  return observation, _encoded(targets, observation, config), mask
+
+
+def _encoded(targets: jax.Array, observation: Observation,
+             config: SampleConfig) -> jax.Array:
+  """Raw targets `[H, 3]` -> normalised, relative to the ego's speed as
+  `observation` shows it when the action space is a residual one."""
+  return actions_lib.normalize(
+      targets, config.action_space, clip=True,
+      ego_speed=tokenize.ego_speed(observation, config.tokenizer))
 
 
 def _one_sample(scenario: TrainingScenario, t, rng, config: SampleConfig):
@@ -520,7 +528,7 @@ def _one_sample(scenario: TrainingScenario, t, rng, config: SampleConfig):
         scenario.log_trajectory, sdc, t, space.horizon)
     observation = tokenize.tokenize(log_state, scenario.static,
                                     config.tokenizer)
-    normalized = actions_lib.normalize(targets, space, clip=True)
+    normalized = _encoded(targets, observation, config)
     return (observation, normalized, mask, t, jnp.bool_(False),
             jnp.bool_(False))
   perturbed = (jax.random.uniform(k_on) < config.perturbation.probability)

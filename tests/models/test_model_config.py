@@ -138,7 +138,7 @@ def test_ego_speed_condition_is_opt_in_and_reads_the_egos_speed(kind):
 
   def outputs(speed):
     tokens = np.asarray(observation.tokens).copy()
-    tokens[:, 0, planner_lib.SPEED_COLUMN] = speed
+    tokens[:, 0, layouts.SPEED_COLUMN] = speed
     obs = observation.replace(tokens=jnp.asarray(tokens))
     return [np.asarray(planner.apply({'params': p}, obs))
             for p in (params, without)]
