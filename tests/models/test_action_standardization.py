@@ -218,3 +218,54 @@ def test_a_distilled_student_takes_its_teachers_compand():
           planner_config.action_config(COMPANDED).to_dict())}}),
       ml_collections.ConfigDict(legacy))
   assert taken.planner.action.compand == ()
+
+
+def test_residual_config_round_trip_and_absent_field():
+  residual = actions.ActionSpace(residual=True, residual_range=(-0.5, 0.7))
+  block = planner_config.action_config(residual)
+  assert actions.ActionSpace.from_config(block) == residual
+  assert not planner_config.get_config().action.residual
+  # A config.json written before the option: absolute dx.
+  legacy = dict(block.to_dict())
+  for field in ('residual', 'residual_range'):
+    legacy.pop(field)
+  assert actions.ActionSpace.from_config(legacy) == RANGES
+
+
+def test_residual_statistics_are_those_of_the_logged_change_of_speed():
+  """A log at 5 m/s that brakes at 2 m/s^2 from t = 3 s to rest, whose
+  speed at each frame is that of the step into it (as the simulator's
+  DeltaLocal leaves it): the residual dx is the change of the step, -0.02
+  m while braking, 0 elsewhere, and decodes back to the logged step."""
+  from cplanner_jax.data import datatypes  # pylint: disable=g-import-not-at-top
+  n = datatypes.NUM_FRAMES
+  t = np.arange(n, dtype=np.float32) * 0.1
+  step_speed = np.maximum(5.0 - 2.0 * np.maximum(t - 3.0, 0.0), 0.0)
+  x = np.concatenate([[0.0], np.cumsum(step_speed[:-1] * 0.1)])
+  speed = np.concatenate([[5.0], step_speed[:-1]])  # of the step into t
+  field = lambda a: np.asarray(a, np.float32)[None, None]
+  log = datatypes.Trajectory(
+      x=field(x), y=field(np.zeros(n)), z=field(np.zeros(n)),
+      yaw=field(np.zeros(n)), vel_x=field(speed), vel_y=field(np.zeros(n)),
+      valid=np.ones((1, 1, n), bool),
+      timestamp_micros=np.zeros((1, 1, n), np.int32),
+      length=field(np.full(n, 4.5)), width=field(np.full(n, 2.0)),
+      height=field(np.full(n, 1.5)))
+  is_sdc = np.ones((1, 1), bool)
+  residual = actions.ActionSpace(residual=True)
+  targets, mask = action_statistics.step_targets(log, is_sdc, (10, 80),
+                                                 residual)
+  absolute, _ = action_statistics.step_targets(log, is_sdc, (10, 80),
+                                               RANGES)
+  assert np.all(mask)
+  frames = slice(10, 81)
+  raw = actions.denormalize(targets, residual,
+                            ego_speed=speed[None, frames])
+  np.testing.assert_allclose(raw, actions.denormalize(absolute, RANGES),
+                             atol=1e-5)
+  half = (residual.residual_range[1] - residual.residual_range[0]) / 2
+  residual_dx = np.asarray(targets)[0, :, 0] * half
+  expected = (step_speed[frames] - speed[frames]) * 0.1
+  np.testing.assert_allclose(residual_dx, expected, atol=1e-5)
+  assert expected.min() == pytest.approx(-0.02, abs=1e-5)
+  assert np.sum(expected != 0) > 10

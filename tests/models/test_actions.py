@@ -45,6 +45,53 @@ def test_round_trip_and_clipping():
                              [[6.0, -0.35, 0.15]], atol=1e-6)
 
 
+RESIDUAL = actions.ActionSpace(residual=True)
+
+
+def test_residual_encodes_dx_relative_to_the_egos_speed():
+  """At 8 m/s the constant-velocity step (0.8 m) encodes as the centre of
+  the residual range; the step round-trips; dy and dyaw are unchanged."""
+  raw = np.array([[0.8, 0.1, -0.05], [0.2, 0.0, 0.0]], np.float32)
+  speed = np.array([8.0, 8.0], np.float32)
+  encoded = np.asarray(actions.normalize(raw, RESIDUAL, ego_speed=speed))
+  np.testing.assert_allclose(encoded[:, 0], [0.0, -0.6 / 0.6], atol=1e-6)
+  np.testing.assert_allclose(encoded[:, 1:],
+                             actions.normalize(raw, SPACE)[:, 1:], atol=1e-6)
+  np.testing.assert_allclose(
+      actions.denormalize(encoded, RESIDUAL, ego_speed=speed), raw,
+      atol=1e-6)
+  # The same residual at rest is a step of 0.8 m less.
+  at_rest = actions.denormalize(encoded, RESIDUAL, ego_speed=0.0)
+  np.testing.assert_allclose(at_rest[:, 0], [0.0, -0.14], atol=1e-6)
+
+
+def test_residual_clips_the_residual_then_the_executed_step():
+  """A residual beyond its range is clipped to it; the executed dx (speed
+  added back) to dx's own range: at rest a braking residual cannot
+  reverse beyond -0.14 m per step."""
+  encoded = np.array([[-2.0, 0.0, 0.0], [3.0, 0.0, 0.0]], np.float32)
+  moving = actions.denormalize(encoded, RESIDUAL, ego_speed=10.0)
+  np.testing.assert_allclose(moving[:, 0], [1.0 - 0.6, 1.0 + 0.6],
+                             atol=1e-6)
+  at_rest = actions.denormalize(encoded, RESIDUAL, ego_speed=0.0)
+  np.testing.assert_allclose(at_rest[:, 0], [-0.14, 0.6], atol=1e-6)
+  fast = actions.denormalize(encoded[1:], RESIDUAL, ego_speed=59.0)
+  np.testing.assert_allclose(fast[:, 0], [6.0], atol=1e-6)
+
+
+def test_residual_needs_the_speed_and_a_valid_range():
+  with pytest.raises(ValueError, match='ego_speed'):
+    actions.normalize(np.zeros((1, 3)), RESIDUAL)
+  with pytest.raises(ValueError, match='ego_speed'):
+    actions.denormalize(np.zeros((1, 3)), RESIDUAL)
+  with pytest.raises(ValueError, match='residual_range'):
+    actions.ActionSpace(residual=True, residual_range=(0.5, -0.5))
+  # Off, the speed is ignored: the absolute encoding bit for bit.
+  raw = np.array([[0.8, 0.1, -0.05]], np.float32)
+  np.testing.assert_array_equal(actions.normalize(raw, SPACE, ego_speed=8.0),
+                                actions.normalize(raw, SPACE))
+
+
 def test_flatten_and_space():
   chunk = jnp.arange(24.0).reshape(2, 4, 3)
   flat = actions.flatten(chunk)

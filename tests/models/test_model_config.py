@@ -115,7 +115,7 @@ def test_ego_speed_condition_is_opt_in_and_reads_the_egos_speed(kind):
   config.kind = kind
   observation = example_observation((2,))
   types = np.zeros(observation.types.shape, np.int32)
-  types[:, 0] = layouts.TokenType.EGO
+  types[:, -1] = layouts.TokenType.EGO  # the ego's slot, the last
   observation = observation.replace(types=jnp.asarray(types))
   key = jax.random.key(0)
   assert 'ego_speed_embed' not in make_planner(config).init(
@@ -138,7 +138,7 @@ def test_ego_speed_condition_is_opt_in_and_reads_the_egos_speed(kind):
 
   def outputs(speed):
     tokens = np.asarray(observation.tokens).copy()
-    tokens[:, 0, layouts.SPEED_COLUMN] = speed
+    tokens[:, -1, layouts.SPEED_COLUMN] = speed
     obs = observation.replace(tokens=jnp.asarray(tokens))
     return [np.asarray(planner.apply({'params': p}, obs))
             for p in (params, without)]
@@ -148,3 +148,36 @@ def test_ego_speed_condition_is_opt_in_and_reads_the_egos_speed(kind):
   np.testing.assert_allclose(*outputs(0.0), atol=1e-6)
   with_dense, without_dense = outputs(0.3)
   assert np.abs(with_dense - without_dense).max() > 1e-4
+
+
+@pytest.mark.parametrize('kind', ['plant', 'consistency'])
+def test_a_residual_action_space_plans_relative_to_the_egos_speed(kind):
+  """`action.residual`: the planner builds and runs (PlanT's GRU composes
+  its waypoints from the residual steps), and the policy executes the same
+  network output as a dx larger by speed x dt at a higher ego speed."""
+  from cplanner_jax import generative  # pylint: disable=g-import-not-at-top
+  from cplanner_jax.planning import policy as policy_lib  # pylint: disable=g-import-not-at-top
+  config = planner_config.get_config('tiny')
+  config.kind = kind
+  config.action.residual = True
+  planner = make_planner(config)
+  observation = example_observation((2,))
+  types = np.zeros(observation.types.shape, np.int32)
+  types[:, -1] = layouts.TokenType.EGO  # the ego's slot, the last
+  observation = observation.replace(types=jnp.asarray(types))
+  params = planner.init(jax.random.key(0), observation)['params']
+  policy = policy_lib.make_policy(planner, generative.GenerativeConfig())
+
+  def at_speed(speed):
+    tokens = np.asarray(observation.tokens).copy()
+    tokens[:, -1, layouts.SPEED_COLUMN] = speed / planner.tokenizer.speed_scale
+    return observation.replace(tokens=jnp.asarray(tokens))
+
+  assert np.all(np.isfinite(policy(params, at_speed(2.0),
+                                   jax.random.key(1)).data))
+  plan = jnp.asarray(np.random.default_rng(0).normal(0, 0.3, (2, 1, 3)),
+                     jnp.float32)
+  slow, fast = (np.asarray(policy_lib.choose_action(
+      planner, at_speed(v), plan).data) for v in (2.0, 7.0))
+  np.testing.assert_allclose(fast[:, 0] - slow[:, 0], 0.5, atol=1e-5)
+  np.testing.assert_allclose(fast[:, 1:], slow[:, 1:], atol=1e-6)

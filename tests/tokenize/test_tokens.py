@@ -15,6 +15,7 @@ from cplanner_jax.tokenize import LatentDriverType
 from cplanner_jax.tokenize import TokenType
 from cplanner_jax.tokenize import build_static
 from cplanner_jax.tokenize import build_static_batch
+from cplanner_jax.tokenize import ego_speed
 from cplanner_jax.tokenize import make_observation_fn
 from cplanner_jax.tokenize import raw_tokens
 from cplanner_jax.tokenize import slots
@@ -90,6 +91,20 @@ def test_normalisation():
   tokens, route = raw_tokens(normed, config)
   np.testing.assert_allclose(tokens, raw.tokens, atol=1e-4)
   np.testing.assert_allclose(route, raw.route, atol=1e-4)
+
+
+@pytest.mark.parametrize('layout', ['raw', 'normalised', 'latentdriver'])
+def test_ego_speed_reads_the_egos_own_token(layout):
+  """5 m/s in every layout, not the neighbour's 5 m/s (the scene's car
+  moves at 5 m/s too, so give the ego 7)."""
+  config = {'raw': RAW, 'normalised': dataclasses.replace(RAW, normalize=True),
+            'latentdriver': LATENTDRIVER}[layout]
+  ego = dict(x=10.0, y=21.0, yaw=HALF_PI, vel_x=0.0, vel_y=7.0, is_sdc=True,
+             length=5.0, width=2.0)
+  car = dict(x=7.0, y=36.0, yaw=HALF_PI, vel_y=5.0, length=4.0, width=1.8)
+  scene = make_scenario([car, ego], [(line([14, 0], [14, 60], 61), EDGE, 1)])
+  obs, _, _ = observe(scene, config)
+  np.testing.assert_allclose(ego_speed(obs, config), 7.0, atol=1e-5)
 
 
 def test_objects_on_the_fov_border():

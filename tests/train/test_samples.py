@@ -287,6 +287,37 @@ def test_aggregated_states_are_the_policys_and_labelled_back(batch):
               scenario.log_trajectory, sdc, t, 1)[0][0, 1])
 
 
+@pytest.mark.parametrize('aggregated', [False, True])
+def test_residual_labels_decode_with_the_observed_speed(batch, aggregated):
+  """Under `action.residual` every label (log replay, or a state a policy
+  reached) is the same step as the absolute label, relative to the speed
+  the sample's own observation shows; and it differs from the absolute
+  encoding (the speed is not 0 in these scenes)."""
+  drift = jnp.array([1.0, 0.2, 0.03])
+  policy = lambda observation, rng: drift + 0.0 * observation.tokens.sum()
+  aggregation = samples_lib.AggregationConfig(frames=2 if aggregated else 0,
+                                              rollout_steps=4)
+  residual = dataclasses.replace(SPACE, residual=True)
+  make = jax.jit(samples_lib.make_samples, static_argnums=(2, 3))
+  encoded = {}
+  for space in (SPACE, residual):
+    config = samples_lib.SampleConfig(frames_per_scenario=3,
+                                      action_space=space,
+                                      aggregation=aggregation)
+    encoded[space.residual] = make(batch, jax.random.PRNGKey(5), config,
+                                   policy if aggregated else None)
+  samples = encoded[True]
+  np.testing.assert_array_equal(samples.frames, encoded[False].frames)
+  speed = tokenize.ego_speed(samples.observation, tokenize.TokenizerConfig())
+  assert float(speed.min()) > 1.0
+  decoded = actions_lib.denormalize(samples.targets, residual,
+                                    ego_speed=speed[..., None])
+  absolute = actions_lib.denormalize(encoded[False].targets, SPACE)
+  np.testing.assert_allclose(decoded, absolute, atol=1e-4)
+  assert np.abs(np.asarray(samples.targets[..., 0]) -
+                np.asarray(encoded[False].targets[..., 0])).min() > 0.05
+
+
 def test_perturbation_applies_only_to_frames_beyond_the_aggregated(batch):
   """The default recipe's shape (one frame per scenario, aggregated):
   perturbation, even at probability 1, draws no sample; with a second frame
