@@ -183,6 +183,11 @@ def get_config(kind: str = 'consistency',
   # caps the decay at (1 + step) / (10 + step) so that in a run of a few
   # thousand steps the average forgets the initial weights (without it,
   # 37 % of the EMA is still the initialisation after 1,000 steps).
+  # The loss's weight of each action dimension (dx, dy, dyaw): the
+  # weighted mean over the standardised dimensions. Equal here; a larger
+  # dx weight asks the fit to spend more of itself on the speed decision
+  # (one run: docs/training_recipe.md, "Loss weights").
+  config.action_loss_weights = (1.0, 1.0, 1.0)
   config.ema_decay = 0.999
   config.ema_warmup = True
   # loss='distill': a diffusion_planner workdir or checkpoint (the teacher).

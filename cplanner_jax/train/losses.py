@@ -37,7 +37,9 @@ def planner_loss(planner: Planner,
                  params: Any, samples: Samples, rng: jax.Array, *,
                  step: jax.Array, target_params: Optional[Any] = None,
                  teacher: Optional[tuple[Planner, Any]] = None,
-                 deterministic: bool = False):
+                 deterministic: bool = False,
+                 action_weights: tuple[float, float, float] = (1.0, 1.0,
+                                                               1.0)):
   """(loss [], aux dict of scalars) of `samples [B, F]`.
 
   Args:
@@ -50,10 +52,25 @@ def planner_loss(planner: Planner,
     target_params: 'distill': the EMA target network's parameters.
     teacher: 'distill': (the trained diffusion planner, its parameters).
     deterministic: no dropout (evaluation of the loss).
+    action_weights: the loss's weight of each action dimension (dx, dy,
+      dyaw), at every horizon step; the loss is the weighted mean. Not
+      the 'ict' or 'distill' consistency losses (their per-sample weighting
+      ignores it: refused unless all 1).
   """
   k_drop, k_loss, k_teacher = jax.random.split(rng, 3)
   a = actions_lib.flatten(samples.targets)  # [B, F, A]
   mask = jnp.repeat(samples.mask, actions_lib.ACTION_DIM, axis=-1)
+  weighted = tuple(action_weights) != (1.0, 1.0, 1.0)
+  if weighted:
+    if (planner.kind not in REGRESSION_KINDS and planner.kind != 'diffusion'
+        and generative_config.consistency.loss != 'recon'):
+      raise ValueError('config.action_loss_weights: only the regression, '
+                       "EDM and 'recon' consistency losses weight the "
+                       'dimensions, not '
+                       f'{generative_config.consistency.loss!r}')
+    horizon = samples.targets.shape[-2]
+    mask = mask * jnp.tile(jnp.asarray(action_weights, jnp.float32),
+                           horizon)
   encoding = _encode(planner, params, samples.observation, k_drop,
                      deterministic)
   if planner.kind in REGRESSION_KINDS:

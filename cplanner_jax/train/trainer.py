@@ -202,7 +202,20 @@ def sample_config(data: ml_collections.ConfigDict,
           samples_lib.SampleConfig.correction_max_accel)))
 
 
+def action_loss_weights(config: ml_collections.ConfigDict
+                        ) -> tuple[float, float, float]:
+  """`config.action_loss_weights` (dx, dy, dyaw), all 1 when absent (a
+  config.json written before the option)."""
+  weights = tuple(float(w) for w in config.get('action_loss_weights',
+                                               (1.0, 1.0, 1.0)))
+  if len(weights) != 3 or min(weights) < 0 or max(weights) == 0:
+    raise ValueError(f'config.action_loss_weights={weights}: expected 3 '
+                     'weights (dx, dy, dyaw), >= 0, not all 0')
+  return weights
+
+
 def check_config(config: ml_collections.ConfigDict) -> None:
+  action_loss_weights(config)
   for name in ('num_train_steps', 'batch_size', 'eval_every',
                'checkpoint_every'):
     if int(config[name]) < 1:
@@ -365,6 +378,7 @@ class Trainer:
     optimizer = self.optimizer
     config = self.config
     teacher_planner = None if self.teacher is None else self.teacher[0]
+    action_weights = action_loss_weights(config)
     drive = None
     if sample_cfg.aggregation.frames:
       drive = policy_lib.make_policy(planner, gen, self.policy_config())
@@ -390,7 +404,8 @@ class Trainer:
       def loss_fn(params):
         return losses.planner_loss(
             planner, gen, params, samples, k_loss, step=state.step,
-            target_params=state.ema_params, teacher=teacher)
+            target_params=state.ema_params, teacher=teacher,
+            action_weights=action_weights)
 
       (loss, aux), grads = jax.value_and_grad(loss_fn, has_aux=True)(
           state.params)

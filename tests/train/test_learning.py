@@ -59,3 +59,34 @@ def test_a_nan_loss_stops_the_run_naming_the_step(train_config, tmp_path):
     trainer.train(train_config, tmp_path)
   # The checkpoints on disk hold no NaN step.
   assert not (tmp_path / 'checkpoints' / '2').exists()
+
+
+@pytest.mark.parametrize('kind', ['mlp', 'consistency'])
+def test_action_loss_weights_weight_each_dimension(kind, train_config,
+                                                   tmp_path):
+  """The loss is the weighted mean over (dx, dy, dyaw): weights (w, 0, 0)
+  give the dx-only loss whatever w, and equal weights today's loss."""
+  train_config.planner.kind = kind
+  run = trainer.Trainer(train_config, tmp_path)
+  builder = trainer.prepare_dataset(train_config.data, run.tokenizer,
+                                    run.padding)
+  batch = run.global_batch(next(loader_lib.make_loader(
+      builder, 'train', batch_size=train_config.batch_size, seed=0)))
+  samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
+      batch, jax.random.PRNGKey(0), run.samples)
+  params = run.init_state().params
+
+  def loss(weights):
+    return float(jax.jit(lambda params, samples: losses.planner_loss(
+        run.planner, run.generative, params, samples, jax.random.PRNGKey(1),
+        step=0, deterministic=True, action_weights=weights)[0])(
+            params, samples))
+
+  equal, default = loss((2.0, 2.0, 2.0)), loss((1.0, 1.0, 1.0))
+  np.testing.assert_allclose(equal, default, rtol=1e-5)
+  dx_only = loss((1.0, 0.0, 0.0))
+  np.testing.assert_allclose(loss((5.0, 0.0, 0.0)), dx_only, rtol=1e-5)
+  assert abs(dx_only - default) > 1e-3 * default
+  with pytest.raises(ValueError, match='action_loss_weights'):
+    train_config.action_loss_weights = (1.0, -1.0, 1.0)
+    trainer.check_config(train_config)
