@@ -121,6 +121,10 @@ def get_config(kind: str = 'consistency',
   # inertia). Off: its one run (4.0) did not make the planner read its
   # speed and left the road more (docs/results/collisions.md).
   config.data.correction_max_accel = samples.correction_max_accel
+  # The loss weight of samples whose SDC's log is at rest at their frame
+  # (1 = the others'). The planners leave queues at rest, and those scenes
+  # hold a third of their collisions (docs/results/collisions.md).
+  config.data.at_rest_weight = samples.at_rest_weight
   # Ego start perturbation: a biased drift of `drift_steps` clipped
   # DeltaLocal steps from the log, then 0..max_correction_steps expert
   # steps. On by default: without it nothing in the data shows a way back

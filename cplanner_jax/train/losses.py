@@ -32,6 +32,18 @@ def _encode(planner: Planner, params, observation, rng, deterministic):
                        method=Planner.encode, rngs=rngs)
 
 
+def check_weighted(planner: Planner,
+                    generative_config: generative.GenerativeConfig,
+                    field: str) -> None:
+  """Weights reach the regression, EDM and 'recon' losses as the weights of
+  their means; 'ict' and 'distill' average per sample and would drop them."""
+  if (planner.kind not in REGRESSION_KINDS and planner.kind != 'diffusion'
+      and generative_config.consistency.loss != 'recon'):
+    raise ValueError(f'{field}: only the regression, EDM and \'recon\' '
+                     'consistency losses weight their terms, not '
+                     f'{generative_config.consistency.loss!r}')
+
+
 def planner_loss(planner: Planner,
                  generative_config: generative.GenerativeConfig,
                  params: Any, samples: Samples, rng: jax.Array, *,
@@ -60,17 +72,13 @@ def planner_loss(planner: Planner,
   k_drop, k_loss, k_teacher = jax.random.split(rng, 3)
   a = actions_lib.flatten(samples.targets)  # [B, F, A]
   mask = jnp.repeat(samples.mask, actions_lib.ACTION_DIM, axis=-1)
-  weighted = tuple(action_weights) != (1.0, 1.0, 1.0)
-  if weighted:
-    if (planner.kind not in REGRESSION_KINDS and planner.kind != 'diffusion'
-        and generative_config.consistency.loss != 'recon'):
-      raise ValueError('config.action_loss_weights: only the regression, '
-                       "EDM and 'recon' consistency losses weight the "
-                       'dimensions, not '
-                       f'{generative_config.consistency.loss!r}')
+  if tuple(action_weights) != (1.0, 1.0, 1.0):
+    check_weighted(planner, generative_config, 'config.action_loss_weights')
     horizon = samples.targets.shape[-2]
     mask = mask * jnp.tile(jnp.asarray(action_weights, jnp.float32),
                            horizon)
+  # Per-sample weights (1 unless `data.at_rest_weight` says otherwise).
+  mask = mask * samples.weight[..., None]
   encoding = _encode(planner, params, samples.observation, k_drop,
                      deterministic)
   if planner.kind in REGRESSION_KINDS:

@@ -171,6 +171,9 @@ class SampleConfig:
       1 / r of the ego's offset from the log.
     correction_max_accel: m/s^2; the correction labels change the ego's
       speed by at most this (0 = off; `correction_step`).
+    at_rest_weight: the loss weight of a sample whose SDC's log is at rest
+      at its frame (its next logged step below `AT_REST_STEP`), 1 = the
+      others' (`Samples.weight`).
   """
 
   frames_per_scenario: int = 1
@@ -182,6 +185,7 @@ class SampleConfig:
   aggregation: AggregationConfig = AggregationConfig()
   correction_steps: int = 10
   correction_max_accel: float = 0.0
+  at_rest_weight: float = 1.0
 
   def __post_init__(self):
     if self.frames_per_scenario < 1:
@@ -193,6 +197,9 @@ class SampleConfig:
     if self.correction_steps < 1:
       raise ValueError(f'data.correction_steps={self.correction_steps}: '
                        'expected >= 1')
+    if self.at_rest_weight <= 0:
+      raise ValueError(f'data.at_rest_weight={self.at_rest_weight}: '
+                       'expected > 0')
     if self.correction_max_accel < 0:
       raise ValueError('data.correction_max_accel='
                        f'{self.correction_max_accel}: expected >= 0 (0 = off)')
@@ -237,6 +244,8 @@ class Samples:
     frames: `[B, F]` int32, the frame each sample was drawn at.
     perturbed: `[B, F]` bool.
     aggregated: `[B, F]` bool, a state the policy reached.
+    weight: `[B, F]` float32, the sample's loss weight (`at_rest_weight`
+      where the SDC's log is at rest at the frame, else 1).
   """
 
   observation: Observation
@@ -245,6 +254,11 @@ class Samples:
   frames: jax.Array
   perturbed: jax.Array
   aggregated: jax.Array
+  weight: jax.Array
+
+
+# m per step (0.1 m/s): a logged next step below it is the log at rest.
+AT_REST_STEP = 0.01
 
 
 # A policy of the aggregation: `policy(observation, rng) -> raw DeltaLocal
@@ -614,5 +628,15 @@ def make_samples(scenarios: TrainingScenario, rng: jax.Array,
   f, h = config.frames_per_scenario, config.action_space.horizon
   chex.assert_shape(targets, (*batch, f, h, actions_lib.ACTION_DIM))
   chex.assert_shape(mask, (*batch, f, h))
+  weight = jnp.ones(frames.shape, jnp.float32)
+  if config.at_rest_weight != 1.0:
+    sdc = jnp.argmax(scenarios.object_metadata.is_sdc, axis=-1)
+    logged, logged_valid = jax.vmap(
+        lambda t: actions_lib.expert_action_targets(
+            scenarios.log_trajectory, sdc, t, 1), in_axes=1, out_axes=1)(
+                frames)  # [B, F, 1, 3], [B, F, 1]
+    at_rest = logged_valid[..., 0] & (logged[..., 0, 0] < AT_REST_STEP)
+    weight = jnp.where(at_rest, jnp.float32(config.at_rest_weight), weight)
   return Samples(observation=observation, targets=targets, mask=mask,
-                 frames=frames, perturbed=perturbed, aggregated=aggregated)
+                 frames=frames, perturbed=perturbed, aggregated=aggregated,
+                 weight=weight)

@@ -199,7 +199,9 @@ def sample_config(data: ml_collections.ConfigDict,
                                     samples_lib.SampleConfig.correction_steps)),
       correction_max_accel=float(data.get(
           'correction_max_accel',
-          samples_lib.SampleConfig.correction_max_accel)))
+          samples_lib.SampleConfig.correction_max_accel)),
+      at_rest_weight=float(data.get('at_rest_weight',
+                                    samples_lib.SampleConfig.at_rest_weight)))
 
 
 def action_loss_weights(config: ml_collections.ConfigDict
@@ -336,6 +338,9 @@ class Trainer:
     self.action_space = self.planner.action_space
     self.samples = sample_config(config.data, self.tokenizer,
                                  self.action_space)
+    if self.samples.at_rest_weight != 1.0:
+      losses.check_weighted(self.planner, self.generative,
+                            'config.data.at_rest_weight')
 
   def prepare_data(self) -> dataset_lib.ScenarioDatasetBuilder:
     """The training dataset (`prepare_dataset`), with the action

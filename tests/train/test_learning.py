@@ -64,8 +64,9 @@ def test_a_nan_loss_stops_the_run_naming_the_step(train_config, tmp_path):
 @pytest.mark.parametrize('kind', ['mlp', 'consistency'])
 def test_action_loss_weights_weight_each_dimension(kind, train_config,
                                                    tmp_path):
-  """The loss is the weighted mean over (dx, dy, dyaw): weights (w, 0, 0)
-  give the dx-only loss whatever w, and equal weights today's loss."""
+  """The loss is the weighted mean over (dx, dy, dyaw) and the samples'
+  weights: weights (w, 0, 0) give the dx-only loss whatever w, equal
+  weights today's loss."""
   train_config.planner.kind = kind
   run = trainer.Trainer(train_config, tmp_path)
   builder = trainer.prepare_dataset(train_config.data, run.tokenizer,
@@ -76,11 +77,19 @@ def test_action_loss_weights_weight_each_dimension(kind, train_config,
       batch, jax.random.PRNGKey(0), run.samples)
   params = run.init_state().params
 
-  def loss(weights):
+  def loss(weights, samples=samples):
     return float(jax.jit(lambda params, samples: losses.planner_loss(
         run.planner, run.generative, params, samples, jax.random.PRNGKey(1),
         step=0, deterministic=True, action_weights=weights)[0])(
             params, samples))
+
+  # The samples' own weights (`data.at_rest_weight`) weight the mean too.
+  ones = (1.0, 1.0, 1.0)
+  doubled = samples.replace(weight=2.0 * samples.weight)
+  np.testing.assert_allclose(loss(ones, doubled), loss(ones), rtol=1e-5)
+  first_only = samples.replace(
+      weight=samples.weight.at[1:].set(0.0))
+  assert abs(loss(ones, first_only) - loss(ones)) > 1e-4
 
   equal, default = loss((2.0, 2.0, 2.0)), loss((1.0, 1.0, 1.0))
   np.testing.assert_allclose(equal, default, rtol=1e-5)

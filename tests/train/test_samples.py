@@ -452,3 +452,46 @@ def test_the_trainer_aggregates_with_its_own_policy(batch, tmp_path, kind):
   state, metrics = trainer.step_fn(state, trainer.global_batch(batch), None)
   assert bool(metrics['finite'])
   assert int(state.step) == 1
+
+
+def _with_sdc_standing_from(batch, b, first):
+  """`batch` with scenario b's SDC log held at its frame-`first` pose from
+  then on (a car that stops and waits)."""
+  sdc = int(np.argmax(np.asarray(batch.object_metadata.is_sdc[b])))
+  log = batch.log_trajectory
+  fields = {}
+  for name in ('x', 'y', 'yaw'):
+    values = np.array(getattr(log, name))
+    values[b, sdc, first:] = values[b, sdc, first]
+    fields[name] = values
+  for name in ('vel_x', 'vel_y'):
+    values = np.array(getattr(log, name))
+    values[b, sdc, first:] = 0.0
+    fields[name] = values
+  return batch.replace(log_trajectory=log.replace(**fields))
+
+
+def test_at_rest_weight_weights_the_samples_whose_log_is_at_rest(batch):
+  """Weight 3 exactly at the frames whose next logged SDC step is below
+  AT_REST_STEP (from the log's own poses), 1 elsewhere and by default."""
+  batch = _with_sdc_standing_from(batch, 0, 40)
+  config = samples_lib.SampleConfig(frames_per_scenario=60)
+  make = jax.jit(samples_lib.make_samples, static_argnums=2)
+  plain = make(batch, jax.random.PRNGKey(2), config)
+  np.testing.assert_array_equal(plain.weight, 1.0)
+  weighted = make(batch, jax.random.PRNGKey(2),
+                  dataclasses.replace(config, at_rest_weight=3.0))
+  np.testing.assert_array_equal(weighted.frames, plain.frames)
+  np.testing.assert_array_equal(weighted.targets, plain.targets)
+  expected = np.ones(plain.frames.shape)
+  for b in range(2):
+    log_sdc, _ = _sdc_log(_scenario(batch, b))
+    steps = _steps_of(log_sdc, 0, datatypes.NUM_FRAMES - 1)
+    for f, t in enumerate(np.asarray(plain.frames[b])):
+      if steps[t, 0] < samples_lib.AT_REST_STEP:
+        expected[b, f] = 3.0
+  np.testing.assert_array_equal(weighted.weight, expected)
+  # Both kinds of frame are among the drawn ones.
+  assert 0 < np.sum(expected == 3.0) < expected.size
+  with pytest.raises(ValueError, match='at_rest_weight'):
+    samples_lib.SampleConfig(at_rest_weight=0.0)
