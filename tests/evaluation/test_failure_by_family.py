@@ -93,3 +93,20 @@ def test_start_from_rest_summary():
   assert row['share_moving'] == 0.5
   np.testing.assert_allclose([row['median_dx'], row['mean_dx'],
                               row['log_mean_dx']], [0.175, 0.2625, 0.005])
+
+
+def test_label_fit_summary_buckets_by_the_logs_step():
+  tool = load_benchmark('label_fit')
+  values = {'log': np.array([0.0, 0.005, 0.3, 0.7, 1.5, 2.0]),
+            'label': np.array([-0.05, -0.03, 0.3, 0.7, 1.5, 2.0]),
+            'planner': np.array([0.05, 0.07, 0.35, 0.6, 1.2, 1.8]),
+            'speed': np.array([1.0, 0.5, 3.0, 7.0, 15.0, 20.0]),
+            'valid': np.array([True, True, True, True, True, False])}
+  rows = tool.summary(values)
+  at_rest, moving, fast = (rows['at rest (< 0.01)'], rows['0.01-0.5'],
+                           rows['>= 1'])
+  assert at_rest['samples'] == 2 and fast['samples'] == 1
+  np.testing.assert_allclose([at_rest['error'], at_rest['abs_error'],
+                              at_rest['ego_speed']], [0.1, 0.1, 0.75])
+  np.testing.assert_allclose(moving['error'], 0.05)
+  np.testing.assert_allclose(fast['error'], -0.3)
