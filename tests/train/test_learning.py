@@ -14,6 +14,18 @@ from cplanner_jax.train import trainer
 STEPS = 25
 
 
+def _first_batch(train_config, workdir):
+  """(trainer, its first training batch, that batch's samples, key 0)."""
+  run = trainer.Trainer(train_config, workdir)
+  builder = trainer.prepare_dataset(train_config.data, run.tokenizer,
+                                    run.padding)
+  batch = run.global_batch(next(loader_lib.make_loader(
+      builder, 'train', batch_size=train_config.batch_size, seed=0)))
+  samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
+      batch, jax.random.PRNGKey(0), run.samples)
+  return run, batch, samples
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('kind', planner_lib.KINDS)
 def test_a_few_steps_lower_the_loss(kind, train_config, tmp_path):
@@ -21,16 +33,10 @@ def test_a_few_steps_lower_the_loss(kind, train_config, tmp_path):
   # The learning-rate schedule spans the steps taken (the tiny config's
   # OneCycle lasts 4 steps, after which the rate is about 0).
   train_config.num_train_steps = STEPS
-  run = trainer.Trainer(train_config, tmp_path)
-  builder = trainer.prepare_dataset(train_config.data, run.tokenizer,
-                                    run.padding)
-  batch = run.global_batch(next(loader_lib.make_loader(
-      builder, 'train', batch_size=train_config.batch_size, seed=0)))
   # The samples are the same for every kind (one compile, then the
   # persistent cache); so are the noise and times: before and after, only
   # the parameters change.
-  samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
-      batch, jax.random.PRNGKey(0), run.samples)
+  run, batch, samples = _first_batch(train_config, tmp_path)
   evaluate = jax.jit(lambda params, samples: losses.planner_loss(
       run.planner, run.generative, params, samples, jax.random.PRNGKey(1),
       step=0, deterministic=True)[0])
@@ -68,13 +74,7 @@ def test_action_loss_weights_weight_each_dimension(kind, train_config,
   weights: weights (w, 0, 0) give the dx-only loss whatever w, equal
   weights today's loss."""
   train_config.planner.kind = kind
-  run = trainer.Trainer(train_config, tmp_path)
-  builder = trainer.prepare_dataset(train_config.data, run.tokenizer,
-                                    run.padding)
-  batch = run.global_batch(next(loader_lib.make_loader(
-      builder, 'train', batch_size=train_config.batch_size, seed=0)))
-  samples = jax.jit(samples_lib.make_samples, static_argnums=2)(
-      batch, jax.random.PRNGKey(0), run.samples)
+  run, _, samples = _first_batch(train_config, tmp_path)
   params = run.init_state().params
 
   def loss(weights, samples=samples):
