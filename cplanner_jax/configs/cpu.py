@@ -16,8 +16,11 @@ STEPS is sized from the demo's measured run, not timed end to end: the
 consistency demo's 1,200 steps took 958 s with aggregation beside a test
 run, so 1,600 steps take about 21-22 minutes. The reproduction table
 (`docs/results/reproduction.md`) is trained at the demo budget, which is
-within the same 25 minutes; its curves flatten by step 900-1,200
-(`docs/results/aggregation.md`).
+within the same 25 minutes; not all its curves flatten by step 1,200
+(`docs/results/aggregation.md`). Consistency runs of 2,400 steps (1,158-
+1,251 s here beside evaluations) flatten, at OR 0.00 ± 0.00 and CR 4.82 ±
+0.23 over three seeds (`docs/results/reproduction.md`, "A longer budget");
+STEPS stays until the other methods are measured at that length.
 """
 
 from cplanner_jax.configs import demo
