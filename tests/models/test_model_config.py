@@ -150,15 +150,15 @@ def test_ego_speed_condition_is_opt_in_and_reads_the_egos_speed(kind):
   assert np.abs(with_dense - without_dense).max() > 1e-4
 
 
-@pytest.mark.parametrize('kind', ['plant', 'consistency'])
-def test_a_residual_action_space_plans_relative_to_the_egos_speed(kind):
-  """`action.residual`: the planner builds and runs (PlanT's GRU composes
-  its waypoints from the residual steps), and the policy executes the same
-  network output as a dx larger by speed x dt at a higher ego speed."""
+def test_a_residual_action_space_plans_relative_to_the_egos_speed():
+  """`action.residual`: PlanT (the one decoder that decodes its own steps:
+  its GRU composes waypoints from the residual steps) builds and runs, and
+  the policy executes the same network output as a dx larger by speed x dt
+  at a higher ego speed (one `choose_action` serves every kind)."""
   from cplanner_jax import generative  # pylint: disable=g-import-not-at-top
   from cplanner_jax.planning import policy as policy_lib  # pylint: disable=g-import-not-at-top
   config = planner_config.get_config('tiny')
-  config.kind = kind
+  config.kind = 'plant'
   config.action.residual = True
   planner = make_planner(config)
   observation = example_observation((2,))

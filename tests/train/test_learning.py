@@ -67,13 +67,11 @@ def test_a_nan_loss_stops_the_run_naming_the_step(train_config, tmp_path):
   assert not (tmp_path / 'checkpoints' / '2').exists()
 
 
-@pytest.mark.parametrize('kind', ['mlp', 'consistency'])
-def test_action_loss_weights_weight_each_dimension(kind, train_config,
-                                                   tmp_path):
+def test_action_loss_weights_weight_each_dimension(train_config, tmp_path):
   """The loss is the weighted mean over (dx, dy, dyaw) and the samples'
   weights: weights (w, 0, 0) give the dx-only loss whatever w, equal
-  weights today's loss."""
-  train_config.planner.kind = kind
+  weights today's loss (the consistency 'recon' loss; the MLP's and EDM's
+  means take the same weights)."""
   run, _, samples = _first_batch(train_config, tmp_path)
   params = run.init_state().params
 
