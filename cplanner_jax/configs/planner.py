@@ -128,9 +128,9 @@ def action_config(space: actions_lib.ActionSpace
   # config.json without the field: none.
   config.compand = space.compand
   # dx as its residual from the ego's speed x dt (models/actions.py), on
-  # `residual_range` (m per step) instead of dx's range: the planner then
-  # keeps its speed unless the scene says otherwise. False here; the
-  # training config owns the recipe's choice.
+  # `residual_range` (m per step) instead of dx's range. Off: its runs
+  # drove as constant velocity does at this budget (docs/results/
+  # collisions.md, "A fourth variant").
   config.residual = space.residual
   config.residual_range = space.residual_range
   return config

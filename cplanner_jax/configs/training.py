@@ -123,7 +123,8 @@ def get_config(kind: str = 'consistency',
   config.data.correction_max_accel = samples.correction_max_accel
   # The loss weight of samples whose SDC's log is at rest at their frame
   # (1 = the others'). The planners leave queues at rest, and those scenes
-  # hold a third of their collisions (docs/results/collisions.md).
+  # hold a third of their collisions; weighted 4 in one run they left rest
+  # faster, CR unchanged (docs/results/collisions.md, "A sixth").
   config.data.at_rest_weight = samples.at_rest_weight
   # Ego start perturbation: a biased drift of `drift_steps` clipped
   # DeltaLocal steps from the log, then 0..max_correction_steps expert
@@ -188,9 +189,9 @@ def get_config(kind: str = 'consistency',
   # thousand steps the average forgets the initial weights (without it,
   # 37 % of the EMA is still the initialisation after 1,000 steps).
   # The loss's weight of each action dimension (dx, dy, dyaw): the
-  # weighted mean over the standardised dimensions. Equal here; a larger
-  # dx weight asks the fit to spend more of itself on the speed decision
-  # (one run: docs/training_recipe.md, "Loss weights").
+  # weighted mean over the standardised dimensions. Equal here: dx
+  # weighted 4 left the road more in its one run (OR 12.0 against 0.5 on
+  # the selection split, docs/results/collisions.md, "A fifth").
   config.action_loss_weights = (1.0, 1.0, 1.0)
   config.ema_decay = 0.999
   config.ema_warmup = True

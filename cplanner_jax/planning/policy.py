@@ -146,10 +146,12 @@ def choose_action(planner: Planner, observation: Observation,
   `candidates [..., K, H, 2]` and the executed `plan [..., H, 2]`, for
   rendering (unused outputs cost nothing in a jitted rollout).
   """
-  speed = tokenize.ego_speed(observation, planner.tokenizer)
+  speed = None  # read only where the encoding needs it
+  if planner.action_space.residual:
+    speed = tokenize.ego_speed(observation, planner.tokenizer)[..., None,
+                                                                None]
   plans = actions_lib.denormalize(actions_lib.unflatten(normalized),
-                                  planner.action_space,
-                                  ego_speed=speed[..., None, None])
+                                  planner.action_space, ego_speed=speed)
   if plans.shape[-3] > 1:
     plan = candidates_lib.select_plan(observation, plans, planner.tokenizer,
                                       config.candidate_cost)

@@ -524,9 +524,11 @@ def _encoded(targets: jax.Array, observation: Observation,
              config: SampleConfig) -> jax.Array:
   """Raw targets `[H, 3]` -> normalised, relative to the ego's speed as
   `observation` shows it when the action space is a residual one."""
-  return actions_lib.normalize(
-      targets, config.action_space, clip=True,
-      ego_speed=tokenize.ego_speed(observation, config.tokenizer))
+  speed = None
+  if config.action_space.residual:
+    speed = tokenize.ego_speed(observation, config.tokenizer)
+  return actions_lib.normalize(targets, config.action_space, clip=True,
+                               ego_speed=speed)
 
 
 def _one_sample(scenario: TrainingScenario, t, rng, config: SampleConfig):
