@@ -12,20 +12,20 @@ on the 200-scenario selection split), run for longer: STEPS steps, validated
 every quarter of the run. One step count for every method, so that a table
 compares methods at one budget.
 
-STEPS is sized from the demo's measured run, not timed end to end: the
-consistency demo's 1,200 steps took 958 s with aggregation beside a test
-run, so 1,600 steps take about 21-22 minutes. The reproduction table
-(`docs/results/reproduction.md`) is trained at the demo budget, which is
-within the same 25 minutes; not all its curves flatten by step 1,200
-(`docs/results/aggregation.md`). Consistency runs of 2,400 steps (1,158-
-1,251 s here beside evaluations) flatten, at OR 0.00 ± 0.00 and CR 4.82 ±
-0.23 over three seeds (`docs/results/reproduction.md`, "A longer budget");
-STEPS stays until the other methods are measured at that length.
+STEPS is measured, not projected. At 2,400 steps 8 of the 9 runs of the
+reproduction table (three methods x three training seeds) have a flat
+closed-loop validation curve by `benchmarks/validation_curve.py`'s rule;
+the ninth (diffusion, seed 2) last changed OR by -0.5 ± 0.5. On the shared
+2-core machine the runs took: consistency 1,158-1,251 s and MLP 834-954 s
+beside evaluations, diffusion 1,088 and 1,345 s, and 1,906 s for a run
+that shared the cores with a DPM-10 evaluation for a third of it: the one
+run over 25 minutes. Every run's time: `docs/results/reproduction.md`.
+The reproduction table (`configs/reproduce.py`) is trained at this budget.
 """
 
 from cplanner_jax.configs import demo
 
-STEPS = 1600
+STEPS = 2400
 
 
 def get_config(kind: str = 'consistency'):

@@ -12,13 +12,13 @@ The default data is a 500-scenario generated validation split:
 Trains nothing: each learned method reads the training workdir in its
 `checkpoint`. A method whose checkpoint is absent gets a row marked 'not
 run' (the paper-size rows need an accelerator to train). The demo-size
-methods are trained with the same data, steps and schedule
-(`configs/demo.py`), three training seeds each:
+methods are trained at the CPU budget (`configs/cpu.py`: the demo's data
+and schedule, 2,400 steps), three training seeds each:
 
     for s in 0 1 2; do
-      python -m cplanner_jax.train --config configs/demo.py:consistency \
-          --config.seed=$s --workdir runs/demo_consistency_seed$s
-    done                  # and :mlp, :plant, :diffusion (runs/demo_<kind>_seed$s)
+      python -m cplanner_jax.train --config configs/cpu.py:consistency \
+          --config.seed=$s --workdir runs/cpu_consistency_seed$s
+    done                  # and :mlp, :plant, :diffusion (runs/cpu_<kind>_seed$s)
 
 Everything else is `configs/evaluate.py`'s protocol (IDM agents, 80 steps).
 Outputs in `output_dir`: `<method>/seed_<s>/` (the evaluator's outputs; a
@@ -31,9 +31,9 @@ import ml_collections
 
 from cplanner_jax.configs import evaluate
 
-# The common budget of the demo-size rows (configs/demo.py).
-DEMO_BUDGET = ('small, configs/demo.py: 1,200 steps x 64 scenarios x 1 '
-               'frame of 4,000, every frame aggregated (2 CPU cores)')
+# The common budget of the demo-size rows (configs/cpu.py).
+CPU_BUDGET = ('small, configs/cpu.py: 2,400 steps x 64 scenarios x 1 '
+              'frame of 4,000, every frame aggregated (2 CPU cores)')
 # The reported split (owned here; training refuses to select on it).
 DATA_PATH = 'data_cache/suite/validation_500/validation.tfrecord*'
 # Training runs per learned demo-size row (`--config.seed`).
@@ -80,17 +80,17 @@ def get_config() -> ml_collections.ConfigDict:
   m.expert = _method('expert', size='reference', budget='the log')
   m.constant_velocity = _method('constant_velocity', size='reference',
                                 budget='none')
-  # The demo-size rows: three training runs each, `configs/demo.py:<kind>`
-  # with `--config.seed=<training seed>` into runs/demo_<kind>_seed<s>
+  # The demo-size rows: three training runs each, `configs/cpu.py:<kind>`
+  # with `--config.seed=<training seed>` into runs/cpu_<kind>_seed<s>
   # (the docstring's loop); the row is the mean ± std over the runs.
-  demo = dict(budget=DEMO_BUDGET, training_seeds=TRAINING_SEEDS)
-  m.plant = _method('plant', 'runs/demo_plant_seed{training_seed}', **demo)
-  m.mlp_decoder = _method('mlp', 'runs/demo_mlp_seed{training_seed}', **demo)
+  demo = dict(budget=CPU_BUDGET, training_seeds=TRAINING_SEEDS)
+  m.plant = _method('plant', 'runs/cpu_plant_seed{training_seed}', **demo)
+  m.mlp_decoder = _method('mlp', 'runs/cpu_mlp_seed{training_seed}', **demo)
   m.diffusion_dpm10 = _method(
-      'diffusion', 'runs/demo_diffusion_seed{training_seed}', steps=10,
+      'diffusion', 'runs/cpu_diffusion_seed{training_seed}', steps=10,
       **demo)
   m.consistency_1step = _method(
-      'consistency', 'runs/demo_consistency_seed{training_seed}', steps=1,
+      'consistency', 'runs/cpu_consistency_seed{training_seed}', steps=1,
       **demo)
   m.paper_plant = _method('plant', 'runs/plant', budget=PAPER_BUDGET,
                           size='paper')
