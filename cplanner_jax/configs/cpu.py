@@ -16,8 +16,8 @@ STEPS is measured, not projected. At 2,400 steps 8 of the 9 runs of the
 reproduction table (three methods x three training seeds) have a flat
 closed-loop validation curve by `benchmarks/validation_curve.py`'s rule;
 the ninth (diffusion, seed 2) last changed OR by -0.5 ± 0.5. On the shared
-2-core machine the runs took: consistency 1,158-1,251 s and MLP 834-954 s
-beside evaluations, diffusion 1,088 and 1,345 s, and 1,906 s for a run
+2-core machine the runs took: consistency 1,158-1,251 s and MLP 834-954 s,
+most beside evaluations, diffusion 1,088 and 1,345 s, and 1,906 s for a run
 that shared the cores with a DPM-10 evaluation for a third of it: the one
 run over 25 minutes. Every run's time: `docs/results/reproduction.md`.
 The reproduction table (`configs/reproduce.py`) is trained at this budget.

@@ -146,12 +146,11 @@ def choose_action(planner: Planner, observation: Observation,
   `candidates [..., K, H, 2]` and the executed `plan [..., H, 2]`, for
   rendering (unused outputs cost nothing in a jitted rollout).
   """
-  speed = None  # read only where the encoding needs it
-  if planner.action_space.residual:
-    speed = tokenize.ego_speed(observation, planner.tokenizer)[..., None,
-                                                                None]
+  # Only a residual space reads the speed; jit drops it for the others.
+  speed = tokenize.ego_speed(observation, planner.tokenizer)
   plans = actions_lib.denormalize(actions_lib.unflatten(normalized),
-                                  planner.action_space, ego_speed=speed)
+                                  planner.action_space,
+                                  ego_speed=speed[..., None, None])
   if plans.shape[-3] > 1:
     plan = candidates_lib.select_plan(observation, plans, planner.tokenizer,
                                       config.candidate_cost)

@@ -524,11 +524,9 @@ def _encoded(targets: jax.Array, observation: Observation,
              config: SampleConfig) -> jax.Array:
   """Raw targets `[H, 3]` -> normalised, relative to the ego's speed as
   `observation` shows it when the action space is a residual one."""
-  speed = None
-  if config.action_space.residual:
-    speed = tokenize.ego_speed(observation, config.tokenizer)
-  return actions_lib.normalize(targets, config.action_space, clip=True,
-                               ego_speed=speed)
+  return actions_lib.normalize(
+      targets, config.action_space, clip=True,
+      ego_speed=tokenize.ego_speed(observation, config.tokenizer))
 
 
 def _one_sample(scenario: TrainingScenario, t, rng, config: SampleConfig):
