@@ -71,7 +71,8 @@ def fit(path: str, spec: str, max_scenarios: int, draws: int,
   planner, params, config = checkpoint_lib.load_planner(path, '--checkpoint')
   learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
       'name': planner.kind, 'checkpoint': path, 'steps': None,
-      'num_candidates': 1}))
+      # The plan's own step: the acceleration limit would cap it.
+      'num_candidates': 1, 'max_accel': 0.0}))
   sample_cfg = trainer_lib.sample_config(config.data, planner.tokenizer,
                                          planner.action_space)
   aggregation = sample_cfg.aggregation

@@ -176,7 +176,7 @@ def checkpoint_drive(planner, gen, config: ml_collections.ConfigDict, params):
   checkpoint's policy with its own sampler steps (`config.policy.steps`),
   as the trainer's aggregation drives it."""
   learned = policy_lib.make_policy(planner, gen, policy_lib.PolicyConfig(
-      steps=int(config.policy.steps)))
+      steps=int(config.policy.steps), max_accel=0.0))
   return lambda observation, rng: learned(params, observation, rng).data
 
 
@@ -357,7 +357,8 @@ def diagnose(path: str, scenarios: list, args) -> dict:
   # A learned method's policy name is its planner kind.
   learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
       'name': planner.kind, 'checkpoint': path, 'steps': None,
-      'num_candidates': 1}))
+      # The plan's own step: the acceleration limit would cap it.
+      'num_candidates': 1, 'max_accel': 0.0}))
   sample_config = held_out_config(config, planner, args.frames_per_scenario)
   gen_config = checkpoint_lib.generative_config(config)
   batch = training_scenarios(scenarios, sample_config.tokenizer)

@@ -82,7 +82,8 @@ def first_steps(path: str, scenarios: list, frames, seed: int,
   planner, params, _ = checkpoint_lib.load_planner(path, '--checkpoint')
   learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
       'name': planner.kind, 'checkpoint': path, 'steps': None,
-      'num_candidates': 1}))
+      # The plan's own step: the acceleration limit would cap it.
+      'num_candidates': 1, 'max_accel': 0.0}))
   stored = [dataset_lib.training_scenario(s, planner.tokenizer)
             for s in scenarios]
   batch = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *stored)

@@ -185,6 +185,7 @@ def test_built_configs_hold_the_owners_defaults(kind, size):
   assert config.validation.sim.to_dict() == protocol
   assert config.policy.steps == methods.get(kind).default_steps
   assert config.policy.num_candidates == planning.PolicyConfig().num_candidates
+  assert config.policy.max_accel == planning.PolicyConfig().max_accel
   # The samples the trainer draws: SampleConfig's defaults, perturbation
   # and aggregation on.
   # The action space's defaults, with the method's own companding.
@@ -204,6 +205,7 @@ def test_evaluation_suite_and_tokenizer_configs_hold_the_owners_defaults():
   assert evaluation.sim.to_dict() == protocol
   assert evaluation.policy.num_candidates == (
       planning.PolicyConfig().num_candidates)
+  assert evaluation.policy.max_accel == planning.PolicyConfig().max_accel
   used, padding = _padding_fields(evaluation.data)
   assert used and used == {k: padding[k] for k in used}
   used, padding = _padding_fields(suite_config.get_config())

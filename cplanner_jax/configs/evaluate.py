@@ -51,6 +51,10 @@ def get_config() -> ml_collections.ConfigDict:
   # otherwise).
   config.policy.steps = ml_collections.config_dict.placeholder(int)
   config.policy.num_candidates = policy_lib.PolicyConfig().num_candidates
+  # m/s^2: the executed step is at most this much faster than the ego's own
+  # last one (`planning.PolicyConfig.max_accel`, its owner; 0 = the plan's
+  # step as it is, the paper).
+  config.policy.max_accel = policy_lib.PolicyConfig().max_accel
 
   # The fields of `cplanner_jax.sim.config.SimConfig` (its docstring says
   # what each means), at the planning protocol `PROTOCOL`, their one owner:

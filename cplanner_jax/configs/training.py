@@ -235,6 +235,9 @@ def get_config(kind: str = 'consistency',
   # The method's default sampler steps (the registry's).
   config.policy.steps = methods.get(kind, 'config.planner.kind').default_steps
   config.policy.num_candidates = policy_lib.PolicyConfig().num_candidates
+  # The acceleration limit of the executed step (`PolicyConfig.max_accel`,
+  # off there), in validation and in the aggregation rollouts alike.
+  config.policy.max_accel = policy_lib.PolicyConfig().max_accel
 
   config.progress_bar = True
   return config

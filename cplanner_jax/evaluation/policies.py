@@ -78,7 +78,8 @@ def load_learned_policy(policy_config: ml_collections.ConfigDict
   if steps is None:
     steps = method.default_steps
   sampler = planning.PolicyConfig(
-      steps=int(steps), num_candidates=int(policy_config.num_candidates))
+      steps=int(steps), num_candidates=int(policy_config.num_candidates),
+      max_accel=float(policy_config.max_accel))
   generative_config = checkpoint.generative_config(train_config)
   return LoadedPolicy(
       policy=planning.make_policy(planner, generative_config, sampler),

@@ -135,6 +135,8 @@ def run(config: ml_collections.ConfigDict,
     row = {'policy': policies[name].name, 'checkpoint': method.checkpoint,
            'steps': method.steps, 'num_candidates': method.num_candidates,
            'budget': method.budget, 'size': method.size}
+    if policies[name].learned:
+      row['max_accel'] = float(config.policy.max_accel)
     runs = training_runs(method)
     missing = [path for _, path in runs
                if policies[name].learned and not pathlib.Path(path).exists()]

@@ -47,6 +47,13 @@ class PolicyConfig:
     candidate_cost: the cost weights.
     taus: consistency multistep times (descending, in (eps, T)); empty:
       `steps - 1` Karras boundaries spread evenly between T and eps.
+    max_accel: m/s^2; the executed step's dx is at most the ego's own speed
+      x dt plus max_accel dt^2 (`limit_acceleration`). 0 (the default)
+      executes the plan's step as it is, as the paper does. At 2 (just
+      above every generated log's SDC acceleration, at most 1.6 m/s^2) the
+      one-step and MLP planners collide less from rest, and DPM-10 diffusion
+      loses a third of its progress (docs/results/collisions.md, "A
+      seventh").
   """
 
   steps: int = 1
@@ -54,6 +61,7 @@ class PolicyConfig:
   candidate_cost: candidates_lib.CandidateCost = (
       candidates_lib.CandidateCost())
   taus: tuple[float, ...] = ()
+  max_accel: float = 0.0
 
   def __post_init__(self):
     if self.steps < 1:
@@ -61,6 +69,9 @@ class PolicyConfig:
     if self.num_candidates < 1:
       raise ValueError(f'policy.num_candidates={self.num_candidates}: '
                        'expected >= 1')
+    if self.max_accel < 0:
+      raise ValueError(f'policy.max_accel={self.max_accel}: expected >= 0 '
+                       '(0 = off)')
 
 
 def multistep_taus(schedule: generative.KarrasSchedule, steps: int
@@ -135,18 +146,31 @@ def sample_plans(planner: Planner, params: Any, observation: Observation,
                               generative_config, config)
 
 
+def limit_acceleration(step: jax.Array, speed: jax.Array, max_accel: float
+                       ) -> jax.Array:
+  """`step [..., 3]` (raw DeltaLocal) with dx at most `speed [...]` (m/s) x
+  dt + `max_accel` dt^2: at most `max_accel` faster than the ego's own last
+  step. DeltaLocal lets a plan leave rest at any speed within one 0.1 s
+  step, which no car can; braking is left as planned."""
+  dt = dynamics_base.DT
+  limit = speed * dt + max_accel * dt * dt
+  return step.at[..., 0].set(jnp.minimum(step[..., 0], limit))
+
+
 def choose_action(planner: Planner, observation: Observation,
                   normalized: jax.Array,
                   config: PolicyConfig = PolicyConfig()
                   ) -> dynamics_base.Action:
   """The executed action: the first step of the plan, or of the cheapest of
-  K plans (`[..., K, H * 3]` normalised) for observations `[...]`.
+  K plans (`[..., K, H * 3]` normalised) for observations `[...]`, with
+  `config.max_accel` applied to it.
 
   Its `info` holds the plans' ego positions in the current ego frame,
   `candidates [..., K, H, 2]` and the executed `plan [..., H, 2]`, for
   rendering (unused outputs cost nothing in a jitted rollout).
   """
-  # Only a residual space reads the speed; jit drops it for the others.
+  # A residual space and the acceleration limit read the speed; jit drops
+  # it for the others.
   speed = tokenize.ego_speed(observation, planner.tokenizer)
   plans = actions_lib.denormalize(actions_lib.unflatten(normalized),
                                   planner.action_space,
@@ -157,6 +181,8 @@ def choose_action(planner: Planner, observation: Observation,
   else:
     plan = plans[..., 0, :, :]
   step = plan[..., 0, :]
+  if config.max_accel:
+    step = limit_acceleration(step, speed, config.max_accel)
   info = {'candidates': candidates_lib.plan_poses(plans)[0],
           'plan': candidates_lib.plan_poses(plan)[0]}
   return dynamics_base.Action(data=step,

@@ -452,7 +452,8 @@ class Trainer:
     """How validation (and aggregation) sample the planner in closed loop."""
     return policy_lib.PolicyConfig(
         steps=int(self.config.policy.steps),
-        num_candidates=int(self.config.policy.num_candidates))
+        num_candidates=int(self.config.policy.num_candidates),
+        max_accel=float(self.config.policy.max_accel))
 
   def make_validation(self):
     """`fn(ema_params) -> summary` (`validation.make_validation`) on

@@ -51,7 +51,8 @@ def _states_and_statics():
 def test_the_step_is_the_policy_on_the_tokens_in_one_program():
   planner = lib.tiny('consistency')[0]
   gen = generative.GenerativeConfig()
-  config = planning.PolicyConfig(steps=1)
+  # The plan's own step: the acceleration limit would cap both actions.
+  config = planning.PolicyConfig(steps=1, max_accel=0.0)
   step = latency.make_step_fn(planner, config, gen, planner.tokenizer)
   states, statics = _states_and_statics()
   key = jax.random.key(5)

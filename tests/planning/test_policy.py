@@ -34,6 +34,8 @@ from cplanner_jax.sim import env  # noqa: E402
 from cplanner_jax.sim.config import SimConfig  # noqa: E402
 
 GEN = generative.GenerativeConfig()
+# The sampler's own step: the acceleration limit has its own tests below.
+RAW = planning.PolicyConfig(max_accel=0.0)
 SCHEDULE = GEN.consistency.schedule
 KEY = jax.random.key(11)
 
@@ -76,7 +78,7 @@ def _jitted_policy(kind: str, config: planning.PolicyConfig):
   return lib.JIT(planning.make_policy(lib.tiny(kind)[0], GEN, config))
 
 
-def _act(planner, params, observation, key, config=planning.PolicyConfig()):
+def _act(planner, params, observation, key, config=RAW):
   return _jitted_policy(planner.kind, config)(params, observation, key)
 
 
@@ -122,7 +124,7 @@ def test_multistep_consistency_renoises_at_the_chosen_times(planners,
   planner, params = planners['consistency']
   observation = observations[0]
   two = _act(planner, params, observation, KEY,
-             planning.PolicyConfig(steps=2))
+             planning.PolicyConfig(max_accel=0.0, steps=2))
   taus = planning.multistep_taus(SCHEDULE, 2)
   assert taus.shape == (1,) and SCHEDULE.eps < float(taus[0]) < (
       SCHEDULE.t_max)
@@ -146,9 +148,9 @@ def test_multistep_consistency_renoises_at_the_chosen_times(planners,
                              atol=1e-5)
   one = _act(planner, params, observation, KEY)
   three = _act(planner, params, observation, KEY,
-               planning.PolicyConfig(steps=3))
+               planning.PolicyConfig(max_accel=0.0, steps=3))
   explicit = _act(planner, params, observation, KEY,
-                  planning.PolicyConfig(steps=2, taus=(0.5,)))
+                  planning.PolicyConfig(max_accel=0.0, steps=2, taus=(0.5,)))
   for other in (one, three, explicit):
     assert float(jnp.max(jnp.abs(other.data - two.data))) > 1e-3
   descending = planning.multistep_taus(SCHEDULE, 4)
@@ -163,7 +165,7 @@ def test_diffusion_runs_dpm_solver_for_the_configured_steps(planners,
   actions = {}
   for steps in (2, 5):
     actions[steps] = _act(planner, params, observation, KEY,
-                          planning.PolicyConfig(steps=steps))
+                          planning.PolicyConfig(max_accel=0.0, steps=steps))
     solver = dataclasses.replace(GEN.dpm_solver, num_steps=steps)
 
     @lib.JIT
@@ -185,7 +187,7 @@ def test_candidates_are_drawn_and_the_cheapest_executed(kind, planners,
                                                         observations):
   planner, params = planners[kind]
   observation = observations[0]
-  config = planning.PolicyConfig(steps=2, num_candidates=4)
+  config = planning.PolicyConfig(max_accel=0.0, steps=2, num_candidates=4)
   action = _act(planner, params, observation, KEY, config)
   normalized = lib.JIT(lambda p, o, k: planning.sample_plans(
       planner, p, o, k, GEN, config))(params, observation, KEY)
@@ -207,7 +209,7 @@ def test_candidates_are_drawn_and_the_cheapest_executed(kind, planners,
       rtol=1e-5, atol=1e-5)
   # One candidate is another sample.
   single = _act(planner, params, observation, KEY,
-                planning.PolicyConfig(steps=2))
+                planning.PolicyConfig(max_accel=0.0, steps=2))
   assert float(jnp.max(jnp.abs(single.data - action.data))) > 1e-3
 
 
@@ -217,7 +219,7 @@ def test_the_observation_decides_and_only_generative_kinds_use_the_key(
     kind, planners, observations):
   planner, params = planners[kind]
   observation, swapped = observations
-  config = planning.PolicyConfig(steps=2)
+  config = planning.PolicyConfig(max_accel=0.0, steps=2)
   action = _act(planner, params, observation, KEY, config).data
   # Each scene is planned from its own tokens: swapping the scenes of the
   # batch swaps the regression kinds' actions; a different scene under the
@@ -240,7 +242,7 @@ def test_regression_kinds_execute_the_regressed_plan(planners, observations):
     observation = observations[0]
     # Sampler settings are ignored: the compiled steps=2 policy serves.
     action = _act(planner, params, observation, KEY,
-                  planning.PolicyConfig(steps=2))
+                  planning.PolicyConfig(max_accel=0.0, steps=2))
     plan = lib.JIT(lambda p, o: planner.apply(
         {'params': p}, planner.apply({'params': p}, o, method=Planner.encode),
         method=Planner.regress))(params, observation)
@@ -251,9 +253,53 @@ def test_regression_kinds_execute_the_regressed_plan(planners, observations):
 
 def test_bad_sampler_settings_are_refused():
   with pytest.raises(ValueError, match='policy.steps=0'):
-    planning.PolicyConfig(steps=0)
+    planning.PolicyConfig(max_accel=0.0, steps=0)
   with pytest.raises(ValueError, match='policy.num_candidates=0'):
     planning.PolicyConfig(num_candidates=0)
+  with pytest.raises(ValueError, match='policy.max_accel=-1.0'):
+    planning.PolicyConfig(max_accel=-1.0)
+
+
+def test_the_acceleration_limit_caps_speeding_up_and_nothing_else():
+  """dx at most speed x dt + max_accel dt^2; braking, reversing, dy and
+  dyaw as planned."""
+  steps = jnp.asarray([[0.9, 0.1, 0.01],    # from rest: capped at 0.02
+                       [0.015, -0.1, 0.0],  # from rest, gently: kept
+                       [1.5, 0.2, -0.02],   # at 10 m/s: capped at 1.02
+                       [0.3, 0.0, 0.05],    # at 10 m/s, braking: kept
+                       [-0.1, 0.0, 0.0]])   # at rest, reversing: kept
+  speed = jnp.asarray([0.0, 0.0, 10.0, 10.0, 0.0])
+  limited = policy_lib.limit_acceleration(steps, speed, 2.0)
+  np.testing.assert_allclose(limited[:, 0],
+                             [0.02, 0.015, 1.02, 0.3, -0.1], rtol=1e-6)
+  np.testing.assert_array_equal(limited[:, 1:], steps[:, 1:])
+
+
+def test_the_executed_step_keeps_within_the_acceleration_limit(planners):
+  """`choose_action` with `max_accel` (as `make_policy` calls it): from rest
+  (the SDC and the car ahead stopped), a plan that steps off at 9 m/s
+  executes max_accel dt^2, the rest of its step as planned; without the
+  limit it executes the plan's step."""
+  planner, _ = planners['consistency']
+  scenario = sim_helpers.straight_line_scenario(
+      [[-10.0, 0.0], [10.0, 0.0], [-20.0, 4.0]], [0.0, 0.0, 0.0],
+      [0.0, 0.0, 8.0])
+  state = env.reset(scenario, SimConfig(agents='log'))
+  observation = jax.tree.map(
+      lambda a: a[None],
+      tokenize.tokenize(state, tokenize.build_static(scenario)))
+  assert float(tokenize.ego_speed(observation)[0]) == 0.0
+  raw = jnp.tile(jnp.asarray([0.9, 0.1, 0.01]), (1, 1, lib.HORIZON, 1))
+  normalized = actions_lib.flatten(
+      actions_lib.normalize(raw, planner.action_space))
+  choose = lambda config: lib.JIT(lambda o, n: planning.choose_action(
+      planner, o, n, config))(observation, normalized)
+  free = choose(RAW)
+  limited = choose(planning.PolicyConfig(max_accel=1.0))
+  np.testing.assert_allclose(free.data[0], raw[0, 0, 0], rtol=1e-5)
+  np.testing.assert_allclose(limited.data[0, 0], 1.0 * 0.1 * 0.1, rtol=1e-5)
+  np.testing.assert_allclose(limited.data[0, 1:], free.data[0, 1:],
+                             rtol=1e-6)
 
 
 def test_one_candidate_executes_the_first_step_of_its_plan(planners,
@@ -264,7 +310,7 @@ def test_one_candidate_executes_the_first_step_of_its_plan(planners,
   observation = observations[0]
   normalized = jax.random.normal(jax.random.key(3),
                                  (2, 1, planner.action_space.dim))
-  choose = lib.JIT(lambda o, n: planning.choose_action(planner, o, n))
+  choose = lib.JIT(lambda o, n: planning.choose_action(planner, o, n, RAW))
   single = choose(observation, normalized)
   np.testing.assert_allclose(single.data, _first_step(planner, normalized),
                              rtol=1e-6, atol=1e-6)
