@@ -27,9 +27,10 @@ _KNOWN = {
 }
 
 
-@pytest.fixture
-def result(tmp_path, monkeypatch):
+def _run(tmp_path, monkeypatch, max_accel=None):
   config = reproduce_config.get_config()
+  if max_accel is not None:
+    config.policy.max_accel = max_accel
   config.seeds = (0, 1)
   config.output_dir = str(tmp_path / 'out')
   config.table = ('a', 'b')
@@ -47,6 +48,28 @@ def result(tmp_path, monkeypatch):
   monkeypatch.setattr(reproduce.pathlib.Path, 'exists', lambda self: True)
   out = reproduce.run(config, evaluate=fake_evaluate)
   return out, seen, tmp_path / 'out'
+
+
+@pytest.fixture
+def result(tmp_path, monkeypatch):
+  return _run(tmp_path, monkeypatch)
+
+
+def test_the_acceleration_limit_reaches_every_run_and_its_row(tmp_path,
+                                                              monkeypatch):
+  limits = []
+  original = reproduce.evaluation_config
+
+  def spy(*args, **kwargs):
+    out = original(*args, **kwargs)
+    limits.append(out.policy.max_accel)
+    return out
+
+  monkeypatch.setattr(reproduce, 'evaluation_config', spy)
+  out, _, _ = _run(tmp_path, monkeypatch, max_accel=2.0)
+  assert limits == [2.0] * len(_KNOWN)
+  assert [out['methods'][name]['max_accel'] for name in ('a', 'b')] == [
+      2.0, 2.0]
 
 
 def test_every_training_run_is_evaluated_at_every_seed(result):
