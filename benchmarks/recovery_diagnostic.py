@@ -173,10 +173,12 @@ def read_scenarios(spec: str, num: int, padding: datatypes.PaddingConfig
 
 def checkpoint_drive(planner, gen, config: ml_collections.ConfigDict, params):
   """`drive(observation, rng) -> raw DeltaLocal action [3]`: the loaded
-  checkpoint's policy with its own sampler steps (`config.policy.steps`),
-  as the trainer's aggregation drives it."""
+  checkpoint's policy with its own sampler steps and acceleration limit
+  (`config.policy`; a config.json without the limit: off), as the
+  trainer's aggregation drove it."""
   learned = policy_lib.make_policy(planner, gen, policy_lib.PolicyConfig(
-      steps=int(config.policy.steps), max_accel=0.0))
+      steps=int(config.policy.steps),
+      max_accel=float(config.policy.get('max_accel', 0.0))))
   return lambda observation, rng: learned(params, observation, rng).data
 
 
