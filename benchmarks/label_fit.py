@@ -30,15 +30,15 @@ import sys
 
 import jax
 import jax.numpy as jnp
-import ml_collections
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._checkpoints import load_plan_step_policy  # noqa: E402
 from benchmarks._results import write_results  # noqa: E402
 
-from cplanner_jax import evaluation, tokenize  # noqa: E402
+from cplanner_jax import tokenize  # noqa: E402
 from cplanner_jax.data import reader  # noqa: E402
 from cplanner_jax.models import actions as actions_lib  # noqa: E402
 from cplanner_jax.planning import checkpoint as checkpoint_lib  # noqa: E402
@@ -69,10 +69,7 @@ def fit(path: str, spec: str, max_scenarios: int, draws: int,
   """{'label', 'planner', 'log', 'speed'} arrays `[S * draws]` (m per step,
   m/s) and 'valid' of one checkpoint."""
   planner, params, config = checkpoint_lib.load_planner(path, '--checkpoint')
-  learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
-      'name': planner.kind, 'checkpoint': path, 'steps': None,
-      # The plan's own step: the acceleration limit would cap it.
-      'num_candidates': 1, 'max_accel': 0.0}))
+  learned = load_plan_step_policy(planner.kind, path)
   sample_cfg = trainer_lib.sample_config(config.data, planner.tokenizer,
                                          planner.action_space)
   aggregation = sample_cfg.aggregation

@@ -61,10 +61,10 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._checkpoints import load_plan_step_policy  # noqa: E402
 from benchmarks._results import write_results  # noqa: E402
 
 from cplanner_jax import generative, tokenize  # noqa: E402
-from cplanner_jax import evaluation  # noqa: E402
 from cplanner_jax.data import datatypes, reader  # noqa: E402
 from cplanner_jax.models import Planner  # noqa: E402
 from cplanner_jax.models import actions as actions_lib  # noqa: E402
@@ -357,10 +357,7 @@ def spread_steps(policy, params, observations, keys, draws: int,
 def diagnose(path: str, scenarios: list, args) -> dict:
   planner, params, config = checkpoint_lib.load_planner(path, '--checkpoint')
   # A learned method's policy name is its planner kind.
-  learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
-      'name': planner.kind, 'checkpoint': path, 'steps': None,
-      # The plan's own step: the acceleration limit would cap it.
-      'num_candidates': 1, 'max_accel': 0.0}))
+  learned = load_plan_step_policy(planner.kind, path)
   sample_config = held_out_config(config, planner, args.frames_per_scenario)
   gen_config = checkpoint_lib.generative_config(config)
   batch = training_scenarios(scenarios, sample_config.tokenizer)

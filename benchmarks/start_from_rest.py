@@ -28,16 +28,16 @@ import sys
 
 import jax
 import jax.numpy as jnp
-import ml_collections
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._checkpoints import load_plan_step_policy  # noqa: E402
 from benchmarks._results import write_results  # noqa: E402
 from benchmarks.failure_by_family import sdc_at_rest  # noqa: E402
 
-from cplanner_jax import evaluation, tokenize  # noqa: E402
+from cplanner_jax import tokenize  # noqa: E402
 from cplanner_jax.data import reader  # noqa: E402
 from cplanner_jax.models import actions as actions_lib  # noqa: E402
 from cplanner_jax.planning import checkpoint as checkpoint_lib  # noqa: E402
@@ -80,10 +80,7 @@ def first_steps(path: str, scenarios: list, frames, seed: int,
   logged state, a number from the same state with the ego's speed set to it
   (does the first step follow the ego's own speed?)."""
   planner, params, _ = checkpoint_lib.load_planner(path, '--checkpoint')
-  learned = evaluation.load_learned_policy(ml_collections.ConfigDict({
-      'name': planner.kind, 'checkpoint': path, 'steps': None,
-      # The plan's own step: the acceleration limit would cap it.
-      'num_candidates': 1, 'max_accel': 0.0}))
+  learned = load_plan_step_policy(planner.kind, path)
   stored = [dataset_lib.training_scenario(s, planner.tokenizer)
             for s in scenarios]
   batch = jax.tree.map(lambda *a: jnp.asarray(np.stack(a)), *stored)
