@@ -20,7 +20,15 @@ the spread says how much the recipe, not the noise draw, moves a result.
 Where a difference between two methods is within twice their larger std,
 the table calls it a tie rather than naming a best method.
 
-Writes `reproduce.json` (every field of every row), `reproduce.md`, and
+A method with `results` (the `reproduce.json` of an earlier run of this
+table, e.g. one whose training runs another session or machine made) is
+read from that file instead of evaluated, with that run's command, commit
+and machine kept on its row; the data, agents, evaluation seeds, sampler
+and acceleration limit must match (`read_row`). So a table whose runs do
+not fit in one sitting is still one command.
+
+Writes `reproduce.json` (every field of every row, and what produced it),
+`reproduce.md`, and
 `reproduction.json` (the committed schema of `docs/results/`: per row the
 method, its size and its per-training-seed OR / CR / PR, with the command,
 the commit and the machine that produced it).
@@ -132,6 +140,10 @@ def run(config: ml_collections.ConfigDict,
   rows = {}
   for name in config.table:
     method = config.methods[name]
+    if method.get('results'):
+      rows[name] = read_row(method.results, name, config, policies[name])
+      print(f'reproduce: {name}: read from {method.results}')
+      continue
     row = {'policy': policies[name].name, 'checkpoint': method.checkpoint,
            'steps': method.steps, 'num_candidates': method.num_candidates,
            'budget': method.budget, 'size': method.size}
@@ -171,9 +183,8 @@ def run(config: ml_collections.ConfigDict,
           for training_seed, checkpoint, summaries in per_run]
       row.update(aggregate_training_runs(row['per_training_seed']))
     rows[name] = row
-  result = {'data': config.data.path, 'max_scenarios':
-            config.data.max_scenarios, 'agents': config.sim.agents,
-            'seeds': seeds, 'methods': rows}
+  result = {**table_scope(config), 'methods': rows,
+            'provenance': provenance()}
   table = format_markdown(result)
   # Every process holds the gathered summaries; one writes them.
   if jax.process_index() == 0:
@@ -183,6 +194,57 @@ def run(config: ml_collections.ConfigDict,
         json.dumps(committed_schema(result), indent=2) + '\n')
   print(table)
   return result
+
+
+def table_scope(config: ml_collections.ConfigDict) -> dict:
+  """What every row of one table shares: the data, the agents and the
+  evaluation seeds (a row read from an earlier run must match them)."""
+  return {'data': config.data.path,
+          'max_scenarios': config.data.max_scenarios,
+          'agents': config.sim.agents,
+          'seeds': [int(s) for s in config.seeds]}
+
+
+def read_row(path: str, name: str, config: ml_collections.ConfigDict,
+             policy: methods.Method) -> dict:
+  """Row `name` of the `reproduce.json` at `path`, written by an earlier run
+  of this table (another session or machine trained and evaluated it), with
+  that run's `provenance` (command, commit, machine) attached.
+
+  Raises:
+    FileNotFoundError, ValueError: naming `path` and the field, when the
+      file is missing or not a table, holds no row `name` that was run, or
+      was evaluated on other data, agents or seeds, or with another
+      policy, sampler or acceleration limit than this config's.
+  """
+  field = f'config.methods.{name}.results'
+  try:
+    earlier = json.loads(pathlib.Path(path).read_text())
+  except FileNotFoundError:
+    raise FileNotFoundError(f'{field}={path!r}: no such file') from None
+  except json.JSONDecodeError as e:
+    raise ValueError(f'{field}={path!r}: not JSON ({e})') from None
+  if not isinstance(earlier, dict) or 'methods' not in earlier:
+    raise ValueError(f"{field}={path!r}: not a reproduce.json (no 'methods')")
+  row = earlier['methods'].get(name)
+  if row is None or row.get('status') != 'run':
+    raise ValueError(f'{field}={path!r}: holds no evaluated row {name!r} '
+                     f'(rows: {sorted(earlier["methods"])})')
+  for key, value in table_scope(config).items():
+    if earlier.get(key) != value:
+      raise ValueError(f'{field}={path!r}: {key} is {earlier.get(key)!r} '
+                       f'there and {value!r} in this config')
+  method = config.methods[name]
+  expected = {'policy': policy.name, 'steps': method.steps,
+              'num_candidates': method.num_candidates}
+  if policy.learned:
+    expected['max_accel'] = float(config.policy.max_accel)
+  for key, value in expected.items():
+    if row.get(key) != value:
+      raise ValueError(f'{field}={path!r}: row {name!r} has {key}='
+                       f'{row.get(key)!r}, this config {value!r}')
+  return {**row, 'provenance': row.get('provenance') or
+          earlier.get('provenance') or {}}
 
 
 def aggregate_training_runs(runs: list[dict]) -> dict:
@@ -263,6 +325,8 @@ def committed_schema(result: dict) -> dict:
       entry.update({k: {'mean': row['all'][k]['mean'],
                         'std': row['all'][k]['std']}
                     for k in ('OR', 'CR', 'PR', 'mAR')})
+    if 'provenance' in row:  # read from an earlier run (`read_row`)
+      entry['provenance'] = row['provenance']
     rows.append(entry)
   return {'rows': rows, 'verdicts': verdicts(result),
           'data': result['data'], 'max_scenarios': result['max_scenarios'],

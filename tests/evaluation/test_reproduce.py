@@ -133,3 +133,71 @@ def test_a_row_of_one_training_run_gets_no_verdict(result):
   rows = result[0]['methods']
   one_run = dict(rows['b'], per_training_seed=rows['b']['per_training_seed'][:1])
   assert reproduce.verdicts({'methods': {'a': rows['a'], 'b': one_run}}) == {}
+
+
+def _read_back_config(tmp_path, earlier_dir):
+  """The table of `_run` with method 'b' read from the earlier run's
+  reproduce.json in `earlier_dir`."""
+  config = reproduce_config.get_config()
+  config.seeds = (0, 1)
+  config.output_dir = str(tmp_path / 'again')
+  config.table = ('a', 'b')
+  for name in ('a', 'b'):
+    config.methods[name] = reproduce_config._method(  # pylint: disable=protected-access
+        'consistency', f'runs/{name}_seed{{training_seed}}', steps=1,
+        training_seeds=(0, 1))
+  config.methods.b.results = str(earlier_dir / 'reproduce.json')
+  return config
+
+
+def test_a_row_read_from_an_earlier_run_is_that_run_s_row(result, tmp_path,
+                                                          monkeypatch):
+  earlier, _, earlier_dir = result
+  stamp = json.loads((earlier_dir / 'reproduce.json').read_text())
+  stamp['provenance'] = {'command': 'an earlier command', 'commit': 'abc',
+                         'machine': 'another machine'}
+  (earlier_dir / 'reproduce.json').write_text(json.dumps(stamp))
+  seen = []
+
+  def fake_evaluate(eval_config):
+    key = (eval_config.policy.checkpoint, eval_config.seed)
+    seen.append(key)
+    return _summary(*_KNOWN[key])
+
+  monkeypatch.setattr(reproduce.pathlib.Path, 'exists', lambda self: True)
+  again = reproduce.run(_read_back_config(tmp_path, earlier_dir),
+                        evaluate=fake_evaluate)
+  # Only 'a' was evaluated; 'b' is the earlier run's row, numbers and all.
+  assert sorted({checkpoint for checkpoint, _ in seen}) == [
+      'runs/a_seed0', 'runs/a_seed1']
+  b = again['methods']['b']
+  assert b['all'] == earlier['methods']['b']['all']
+  assert b['provenance']['commit'] == 'abc'
+  assert reproduce.verdicts(again) == reproduce.verdicts(earlier)
+  written = json.loads((tmp_path / 'again' / 'reproduction.json').read_text())
+  assert written['rows'][1]['provenance']['machine'] == 'another machine'
+  assert 'provenance' not in written['rows'][0]
+
+
+def test_a_row_from_another_table_is_refused_by_file_and_field(
+    result, tmp_path):
+  _, _, earlier_dir = result
+  config = _read_back_config(tmp_path, earlier_dir)
+  config.seeds = (0, 1, 2)
+  with pytest.raises(ValueError, match=r'methods\.b\.results=.*seeds is '
+                                       r'\[0, 1\] there and \[0, 1, 2\]'):
+    reproduce.read_row(config.methods.b.results, 'b', config,
+                       reproduce.methods.get('consistency'))
+  config = _read_back_config(tmp_path, earlier_dir)
+  config.methods.b.steps = 10
+  with pytest.raises(ValueError, match=r"methods\.b\.results=.*row 'b' has "
+                                       r'steps=1, this config 10'):
+    reproduce.read_row(config.methods.b.results, 'b', config,
+                       reproduce.methods.get('consistency'))
+  with pytest.raises(ValueError, match="no evaluated row 'c'"):
+    reproduce.read_row(config.methods.b.results, 'c', config,
+                       reproduce.methods.get('consistency'))
+  config.methods.b.results = str(tmp_path / 'absent.json')
+  with pytest.raises(FileNotFoundError, match='methods.b.results'):
+    reproduce.read_row(config.methods.b.results, 'b', config,
+                       reproduce.methods.get('consistency'))
