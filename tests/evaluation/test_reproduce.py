@@ -27,17 +27,24 @@ _KNOWN = {
 }
 
 
-def _run(tmp_path, monkeypatch, max_accel=None):
+def _config(output_dir):
+  """Two consistency rows 'a' and 'b', two training runs each (the
+  checkpoints of `_KNOWN`), evaluation seeds 0 and 1."""
   config = reproduce_config.get_config()
-  if max_accel is not None:
-    config.policy.max_accel = max_accel
   config.seeds = (0, 1)
-  config.output_dir = str(tmp_path / 'out')
+  config.output_dir = str(output_dir)
   config.table = ('a', 'b')
   for name in ('a', 'b'):
     config.methods[name] = reproduce_config._method(  # pylint: disable=protected-access
         'consistency', f'runs/{name}_seed{{training_seed}}', steps=1,
         training_seeds=(0, 1))
+  return config
+
+
+def _run(tmp_path, monkeypatch, max_accel=None):
+  config = _config(tmp_path / 'out')
+  if max_accel is not None:
+    config.policy.max_accel = max_accel
   seen = []
 
   def fake_evaluate(eval_config):
@@ -138,14 +145,7 @@ def test_a_row_of_one_training_run_gets_no_verdict(result):
 def _read_back_config(tmp_path, earlier_dir):
   """The table of `_run` with method 'b' read from the earlier run's
   reproduce.json in `earlier_dir`."""
-  config = reproduce_config.get_config()
-  config.seeds = (0, 1)
-  config.output_dir = str(tmp_path / 'again')
-  config.table = ('a', 'b')
-  for name in ('a', 'b'):
-    config.methods[name] = reproduce_config._method(  # pylint: disable=protected-access
-        'consistency', f'runs/{name}_seed{{training_seed}}', steps=1,
-        training_seeds=(0, 1))
+  config = _config(tmp_path / 'again')
   config.methods.b.results = str(earlier_dir / 'reproduce.json')
   return config
 
