@@ -55,9 +55,10 @@ def _method(policy: str, checkpoint: str = '', steps=None,
   if steps is not None:
     method.steps = steps
   method.num_candidates = num_candidates
-  # A reproduce.json of an earlier run of this table to read the row from
-  # instead of evaluating it (`evaluation.reproduce.read_row`); '' = run it.
-  method.results = ''
+  # reproduce.json files of earlier runs of this table to read the row
+  # from instead of evaluating it, several joining their training seeds
+  # (`evaluation.reproduce.read_rows`); () = run it.
+  method.results = ()
   method.budget = budget
   method.size = size  # 'reference' | 'demo' | 'paper'
   return method

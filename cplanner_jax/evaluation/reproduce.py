@@ -20,12 +20,13 @@ the spread says how much the recipe, not the noise draw, moves a result.
 Where a difference between two methods is within twice their larger std,
 the table calls it a tie rather than naming a best method.
 
-A method with `results` (the `reproduce.json` of an earlier run of this
-table, e.g. one whose training runs another session or machine made) is
-read from that file instead of evaluated, with that run's command, commit
-and machine kept on its row; the data, agents, evaluation seeds, sampler
-and acceleration limit must match (`read_row`). So a table whose runs do
-not fit in one sitting is still one command.
+A method with `results` (the `reproduce.json` files of earlier runs of
+this table, e.g. ones whose training runs another session or machine made)
+is read from those files instead of evaluated, with each run's command,
+commit and machine kept on its row; the data, agents, evaluation seeds,
+sampler and acceleration limit must match (`read_row`), and several files
+join their training seeds into one row (`read_rows`). So a table whose runs
+do not fit in one sitting is still one command.
 
 Writes `reproduce.json` (every field of every row, and what produced it),
 `reproduce.md`, and
@@ -141,8 +142,9 @@ def run(config: ml_collections.ConfigDict,
   for name in config.table:
     method = config.methods[name]
     if method.get('results'):
-      rows[name] = read_row(method.results, name, config, policies[name])
-      print(f'reproduce: {name}: read from {method.results}')
+      rows[name] = read_rows(tuple(method.results), name, config,
+                             policies[name])
+      print(f'reproduce: {name}: read from {", ".join(method.results)}')
       continue
     row = {'policy': policies[name].name, 'checkpoint': method.checkpoint,
            'steps': method.steps, 'num_candidates': method.num_candidates,
@@ -209,7 +211,8 @@ def read_row(path: str, name: str, config: ml_collections.ConfigDict,
              policy: methods.Method) -> dict:
   """Row `name` of the `reproduce.json` at `path`, written by an earlier run
   of this table (another session or machine trained and evaluated it), with
-  that run's `provenance` (command, commit, machine) attached.
+  `provenance`: a list of the file and that run's command, commit and
+  machine.
 
   Raises:
     FileNotFoundError, ValueError: naming `path` and the field, when the
@@ -243,8 +246,45 @@ def read_row(path: str, name: str, config: ml_collections.ConfigDict,
     if row.get(key) != value:
       raise ValueError(f'{field}={path!r}: row {name!r} has {key}='
                        f'{row.get(key)!r}, this config {value!r}')
-  return {**row, 'provenance': row.get('provenance') or
-          earlier.get('provenance') or {}}
+  # A row that an earlier run itself read keeps its own sources.
+  sources = row.get('provenance') or [
+      {'file': str(path), **(earlier.get('provenance') or {})}]
+  return {**row, 'provenance': sources}
+
+
+def read_rows(paths: tuple[str, ...], name: str,
+              config: ml_collections.ConfigDict,
+              policy: methods.Method) -> dict:
+  """Row `name` from the `reproduce.json` files at `paths` (`read_row`
+  each): one file's row as it is, or, from several, the training runs of
+  all of them in one row, its mean ± std over them recomputed (e.g. each
+  training seed trained and evaluated in another sitting).
+
+  Raises:
+    ValueError: besides `read_row`'s, naming the field, when no path is
+      given, or several files are not rows of distinct training seeds.
+  """
+  field = f'config.methods.{name}.results'
+  if not paths:
+    raise ValueError(f'{field} is empty')
+  parts = [read_row(path, name, config, policy) for path in paths]
+  if len(parts) == 1:
+    return parts[0]
+  runs = []
+  for path, part in zip(paths, parts):
+    if 'per_training_seed' not in part:
+      raise ValueError(f'{field}: {path!r} holds one run without a training '
+                       'seed; several files join only rows of training seeds')
+    runs += part['per_training_seed']
+  seeds = [run['seed'] for run in runs]
+  if len(set(seeds)) != len(seeds):
+    raise ValueError(f'{field}: the files repeat a training seed ({seeds})')
+  order = np.argsort(seeds, kind='stable')
+  runs = [runs[i] for i in order]
+  return {**parts[0], 'checkpoint': [part['checkpoint'] for part in parts],
+          'per_training_seed': runs, **aggregate_training_runs(runs),
+          'provenance': [source for part in parts
+                         for source in part['provenance']]}
 
 
 def aggregate_training_runs(runs: list[dict]) -> dict:

@@ -146,7 +146,7 @@ def _read_back_config(tmp_path, earlier_dir):
   """The table of `_run` with method 'b' read from the earlier run's
   reproduce.json in `earlier_dir`."""
   config = _config(tmp_path / 'again')
-  config.methods.b.results = str(earlier_dir / 'reproduce.json')
+  config.methods.b.results = (str(earlier_dir / 'reproduce.json'),)
   return config
 
 
@@ -172,10 +172,13 @@ def test_a_row_read_from_an_earlier_run_is_that_run_s_row(result, tmp_path,
       'runs/a_seed0', 'runs/a_seed1']
   b = again['methods']['b']
   assert b['all'] == earlier['methods']['b']['all']
-  assert b['provenance']['commit'] == 'abc'
+  assert b['provenance'] == [{
+      'file': str(earlier_dir / 'reproduce.json'),
+      'command': 'an earlier command', 'commit': 'abc',
+      'machine': 'another machine'}]
   assert reproduce.verdicts(again) == reproduce.verdicts(earlier)
   written = json.loads((tmp_path / 'again' / 'reproduction.json').read_text())
-  assert written['rows'][1]['provenance']['machine'] == 'another machine'
+  assert written['rows'][1]['provenance'][0]['machine'] == 'another machine'
   assert 'provenance' not in written['rows'][0]
 
 
@@ -186,18 +189,43 @@ def test_a_row_from_another_table_is_refused_by_file_and_field(
   config.seeds = (0, 1, 2)
   with pytest.raises(ValueError, match=r'methods\.b\.results=.*seeds is '
                                        r'\[0, 1\] there and \[0, 1, 2\]'):
-    reproduce.read_row(config.methods.b.results, 'b', config,
+    reproduce.read_row(config.methods.b.results[0], 'b', config,
                        reproduce.methods.get('consistency'))
   config = _read_back_config(tmp_path, earlier_dir)
   config.methods.b.steps = 10
   with pytest.raises(ValueError, match=r"methods\.b\.results=.*row 'b' has "
                                        r'steps=1, this config 10'):
-    reproduce.read_row(config.methods.b.results, 'b', config,
+    reproduce.read_row(config.methods.b.results[0], 'b', config,
                        reproduce.methods.get('consistency'))
   with pytest.raises(ValueError, match="no evaluated row 'c'"):
-    reproduce.read_row(config.methods.b.results, 'c', config,
+    reproduce.read_row(config.methods.b.results[0], 'c', config,
                        reproduce.methods.get('consistency'))
-  config.methods.b.results = str(tmp_path / 'absent.json')
   with pytest.raises(FileNotFoundError, match='methods.b.results'):
-    reproduce.read_row(config.methods.b.results, 'b', config,
+    reproduce.read_row(str(tmp_path / 'absent.json'), 'b', config,
                        reproduce.methods.get('consistency'))
+
+
+def test_training_runs_from_several_files_join_into_one_row(result,
+                                                            tmp_path):
+  """Each training seed of 'b' evaluated alone (as in two sittings), then
+  read back together: the row of both runs evaluated at once."""
+  both = result[0]['methods']['b']
+  files = []
+  for seed in (1, 0):  # the order of the files does not matter
+    config = _config(tmp_path / f'sitting_{seed}')
+    config.table = ('b',)
+    config.methods.b.training_seeds = (seed,)
+    reproduce.run(config, evaluate=lambda c: _summary(*_KNOWN[
+        (c.policy.checkpoint, c.seed)]))
+    files.append(str(tmp_path / f'sitting_{seed}' / 'reproduce.json'))
+  config = _config(tmp_path / 'joined')
+  joined = reproduce.read_rows(tuple(files), 'b', config,
+                               reproduce.methods.get('consistency'))
+  assert [run['seed'] for run in joined['per_training_seed']] == [0, 1]
+  for k in ('OR', 'CR', 'PR'):
+    assert joined['all'][k]['mean'] == pytest.approx(both['all'][k]['mean'])
+    assert joined['all'][k]['std'] == pytest.approx(both['all'][k]['std'])
+  assert [source['file'] for source in joined['provenance']] == files
+  with pytest.raises(ValueError, match='repeat a training seed'):
+    reproduce.read_rows((files[0], files[0]), 'b', config,
+                        reproduce.methods.get('consistency'))
