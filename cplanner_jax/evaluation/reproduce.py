@@ -41,6 +41,7 @@ import json
 import os
 import pathlib
 import platform
+import shlex
 import subprocess
 import sys
 from typing import Callable
@@ -340,7 +341,8 @@ def provenance() -> dict:
   except (OSError, subprocess.CalledProcessError):
     commit = 'unknown (not a git checkout)'
   devices = jax.devices()
-  return {'command': 'python -m cplanner_jax.evaluate ' + ' '.join(
+  # Quoted as a shell would need it, so the command can be pasted back.
+  return {'command': 'python -m cplanner_jax.evaluate ' + shlex.join(
               sys.argv[1:]),
           'commit': commit,
           'machine': f'{platform.machine()}, {os.cpu_count()} CPU cores, '

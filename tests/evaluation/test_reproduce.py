@@ -3,6 +3,7 @@ verdicts and the committed schema. The evaluator is replaced by a table of
 known summaries, so every number checked here is computed by hand."""
 
 import json
+import shlex
 
 import numpy as np
 import pytest
@@ -229,3 +230,12 @@ def test_training_runs_from_several_files_join_into_one_row(result,
   with pytest.raises(ValueError, match='repeat a training seed'):
     reproduce.read_rows((files[0], files[0]), 'b', config,
                         reproduce.methods.get('consistency'))
+
+
+def test_the_recorded_command_can_be_pasted_back(monkeypatch):
+  argv = ['evaluate', '--config', 'configs/reproduce.py',
+          "--config.table=('mlp_decoder',)",
+          '--config.methods.mlp_decoder.checkpoint=runs/x_seed{training_seed}']
+  monkeypatch.setattr(reproduce.sys, 'argv', argv)
+  command = reproduce.provenance()['command']
+  assert shlex.split(command)[3:] == argv[1:]
