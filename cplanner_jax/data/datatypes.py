@@ -26,6 +26,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from cplanner_jax.data import libm
+
 # Time layout of a WOMD scenario: 10 history frames, 1 current, 80 future.
 NUM_PAST_FRAMES = 10
 NUM_FUTURE_FRAMES = 80
@@ -201,7 +203,10 @@ class Trajectory:
   def vel_yaw(self):
     """Heading of the velocity vector `[..., N, T]`, -1 where invalid."""
     xnp = _xnp(self.x)
-    heading = xnp.arctan2(self.vel_y, self.vel_x)
+    # Written into tf.Examples: host arrays take the C library's arctan2,
+    # which does not depend on the CPU (see libm).
+    arctan2 = libm.arctan2 if xnp is np else jnp.arctan2
+    heading = arctan2(self.vel_y, self.vel_x)
     return xnp.where(self.valid, heading, -1.0).astype(self.x.dtype)
 
   def stack_fields(self, names: Sequence[str]):

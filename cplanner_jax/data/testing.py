@@ -13,7 +13,7 @@ import jax
 import numpy as np
 
 from cplanner_jax.data import _assemble
-from cplanner_jax.data import datatypes
+from cplanner_jax.data import datatypes, libm
 from cplanner_jax.data.datatypes import MapType, ObjectType, PaddingConfig
 
 SMALL_PADDING = PaddingConfig(max_num_objects=8, max_num_roadgraph_points=500,
@@ -72,7 +72,7 @@ def _objects(rng, num_valid: int, num_slots: int, num_frames: int):
       0.0, 0.01, (num_valid, num_frames))
   yaw = rng.uniform(-np.pi, np.pi, (num_valid, 1)) + np.cumsum(
       yaw_rate * dt, axis=1)
-  vel_x, vel_y = speed * np.cos(yaw), speed * np.sin(yaw)
+  vel_x, vel_y = speed * libm.cos(yaw), speed * libm.sin(yaw)
   start = rng.uniform(-60.0, 60.0, (num_valid, 2))
   x = start[:, :1] + np.cumsum(vel_x * dt, axis=1)
   y = start[:, 1:] + np.cumsum(vel_y * dt, axis=1)
@@ -111,7 +111,7 @@ def _polyline(rng, num_points: int) -> np.ndarray:
   """A smooth 0.5 m-spaced `[P, 3]` polyline."""
   heading = rng.uniform(-np.pi, np.pi) + np.cumsum(
       rng.normal(0.0, 0.03, num_points))
-  steps = 0.5 * np.stack([np.cos(heading), np.sin(heading),
+  steps = 0.5 * np.stack([libm.cos(heading), libm.sin(heading),
                           rng.normal(0.0, 0.01, num_points)], -1)
   steps[0] = 0.0
   return rng.uniform(-80.0, 80.0, 3) * [1, 1, 0.01] + np.cumsum(steps, axis=0)
@@ -123,8 +123,8 @@ def _polygon(rng) -> np.ndarray:
   half = rng.uniform([1.0, 0.3], [6.0, 3.0])
   angle = rng.uniform(-np.pi, np.pi)
   corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [1, 1]]) * half
-  rot = np.array([[np.cos(angle), -np.sin(angle)],
-                  [np.sin(angle), np.cos(angle)]])
+  rot = np.array([[libm.cos(angle), -libm.sin(angle)],
+                  [libm.sin(angle), libm.cos(angle)]])
   xy = corners @ rot.T + center
   return np.concatenate([xy, np.full((5, 1), rng.normal(0.0, 0.3))], -1)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cplanner_jax.data import libm
 from cplanner_jax.scenarios import polyline, traffic
 
 # Realistic box sizes (m) per kind: (length, width, height) ranges.
@@ -172,7 +173,7 @@ def spawn_parked(rng, agents, ref_line, lateral, s_range, heading_sign=1.0,
     length, width, height = size(rng, 'car')
     if rng.random() < fill:
       xy, h = path.at(s + length / 2)
-      n = np.array([-np.sin(h), np.cos(h)])
+      n = np.array([-libm.sin(h), libm.cos(h)])
       yaw = h if heading_sign > 0 else h + np.pi
       lat = (np.interp(s + length / 2, path.s, lateral)
              if np.ndim(lateral) else lateral)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cplanner_jax.data import _assemble, datatypes
+from cplanner_jax.data import _assemble, datatypes, libm
 from cplanner_jax.data.datatypes import (CURRENT_TIME_INDEX, MapType,
                                          NUM_FRAMES, ObjectType, PaddingConfig,
                                          TIME_STEP_MICROS)
@@ -196,7 +196,7 @@ def to_scenario(scene, out, scenario_id: str, rng: np.random.Generator,
   num = len(order)
   n_pad, t = padding.max_num_objects, NUM_FRAMES
   # Rotate into the global frame.
-  c, s = np.cos(yaw0), np.sin(yaw0)
+  c, s = libm.cos(yaw0), libm.sin(yaw0)
   gx = c * x - s * y + shift[0]
   gy = s * x + c * y + shift[1]
   gyaw = datatypes.wrap_yaw(yaw + yaw0)
@@ -206,8 +206,8 @@ def to_scenario(scene, out, scenario_id: str, rng: np.random.Generator,
   traj.y[:num] = np.where(v, gy[order], -1)
   heights = np.array([a.height for a in scene.agents])[order]
   traj.z[:num] = np.where(v, heights[:, None] / 2, -1)
-  traj.vel_x[:num] = np.where(v, speed[order] * np.cos(gyaw[order]), -1)
-  traj.vel_y[:num] = np.where(v, speed[order] * np.sin(gyaw[order]), -1)
+  traj.vel_x[:num] = np.where(v, speed[order] * libm.cos(gyaw[order]), -1)
+  traj.vel_y[:num] = np.where(v, speed[order] * libm.sin(gyaw[order]), -1)
   traj.yaw[:num] = np.where(v, gyaw[order], -1)
   traj.valid[:num] = v
   traj.timestamp_micros[:num] = np.where(

@@ -21,6 +21,7 @@ import dataclasses
 
 import numpy as np
 
+from cplanner_jax.data import libm
 from cplanner_jax.data.datatypes import TrafficLightState
 from cplanner_jax.scenarios import lane_graph
 
@@ -490,8 +491,8 @@ BEHAVIOURS = (lane_leads, crossing_yields, merge_order, traffic_lights,
 def free_road(state: StepState) -> np.ndarray:
   """IDM's free-road acceleration `[N]`."""
   p = state.params
-  free = p.accel * (1 - (state.v / np.maximum(state.desired_speed,
-                                              MIN_DESIRED_SPEED))**4)
+  free = p.accel * (1 - libm.power(
+      state.v / np.maximum(state.desired_speed, MIN_DESIRED_SPEED), 4))
   return np.maximum(free, -np.maximum(p.decel, FREE_ROAD_MIN_BRAKE))
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cplanner_jax.data import libm
 from cplanner_jax.data.datatypes import wrap_yaw
 
 
@@ -40,7 +41,7 @@ def resample(xy: np.ndarray, spacing: float, closed: bool = False) -> np.ndarray
 def headings(xy: np.ndarray) -> np.ndarray:
   """`[P]` unwrapped tangent heading at each vertex (central differences)."""
   d = np.gradient(xy, axis=0)
-  return np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+  return np.unwrap(libm.arctan2(d[:, 1], d[:, 0]))
 
 
 def curvature(xy: np.ndarray) -> np.ndarray:
@@ -50,7 +51,7 @@ def curvature(xy: np.ndarray) -> np.ndarray:
 
 def left_normals(xy: np.ndarray) -> np.ndarray:
   h = headings(xy)
-  return np.stack([-np.sin(h), np.cos(h)], -1)
+  return np.stack([-libm.sin(h), libm.cos(h)], -1)
 
 
 def offset(xy: np.ndarray, lateral) -> np.ndarray:
@@ -68,7 +69,7 @@ def from_curvature(start_xy, start_heading: float, lengths, curvatures,
                        for l in lengths])
   heading = start_heading + np.concatenate([[0.0], np.cumsum(ks * ds)])
   mid = heading[:-1] + 0.5 * ks * ds
-  steps = np.stack([np.cos(mid), np.sin(mid)], -1) * ds[:, None]
+  steps = np.stack([libm.cos(mid), libm.sin(mid)], -1) * ds[:, None]
   return np.asarray(start_xy, np.float64) + np.concatenate(
       [np.zeros((1, 2)), np.cumsum(steps, axis=0)])
 
@@ -81,13 +82,13 @@ def bezier(p0, d0, p1, d1, handle: float | None = None,
   if handle is None:
     # 0.55 of the half chord for a right angle approximates a circular arc.
     cos_turn = np.clip(np.dot(d0, d1), -1, 1)
-    turn = np.arccos(cos_turn)
+    turn = libm.arccos(cos_turn)
     handle = chord * (0.36 if turn > 0.3 else 0.33)
   num = max(int(np.ceil(chord * 1.6 / spacing)), 8)
   t = np.linspace(0.0, 1.0, num)[:, None]
   c0, c1 = p0 + d0 * handle, p1 - d1 * handle
-  xy = ((1 - t)**3 * p0 + 3 * (1 - t)**2 * t * c0 + 3 * (1 - t) * t**2 * c1 +
-        t**3 * p1)
+  xy = (libm.power(1 - t, 3) * p0 + 3 * (1 - t)**2 * t * c0 +
+        3 * (1 - t) * t**2 * c1 + libm.power(t, 3) * p1)
   return resample(xy, spacing)
 
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cplanner_jax.data import datatypes
+from cplanner_jax.data import datatypes, libm
 from cplanner_jax.data.datatypes import CURRENT_TIME_INDEX, MapType
 
 DT = 0.1
@@ -120,7 +120,7 @@ def map_contents(scenario) -> dict:
 
 def box_corners(x, y, yaw, length, width) -> np.ndarray:
   """`[..., 4, 2]` corners, counter-clockwise."""
-  c, s = np.cos(yaw), np.sin(yaw)
+  c, s = libm.cos(yaw), libm.sin(yaw)
   u = np.stack([c, s], -1)[..., None, :] * (
       np.array([1, -1, -1, 1])[:, None] * (length / 2)[..., None, None])
   n = np.stack([-s, c], -1)[..., None, :] * (

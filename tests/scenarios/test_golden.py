@@ -8,11 +8,22 @@ taken before the maps and families became packages, and held after.
 Floating-point geometry makes the bytes a function of NumPy, shapely and
 GEOS as well: with other versions than the pinned ones the test skips,
 saying so (re-pin after checking the generator is unchanged).
+
+The bytes must not depend on the CPU. NumPy's float64 transcendental ufuncs
+have AVX-512 kernels that differ from the C library in the last bit, so the
+generator and the writer compute them through `cplanner_jax.data.libm`; the
+hash is taken with NumPy's own versions nudged by one ulp where the
+project's code calls them, as an AVX-512 machine would, and the sources of
+`data` and `scenarios` are checked for calls that bypass libm.
 """
 
+import ast
 import hashlib
+import pathlib
+import sys
 
 import numpy as np
+from numpy.lib import introspect
 import pytest
 import shapely
 
@@ -36,8 +47,43 @@ PAIRS = (
 )
 SPLIT, SEED = 'test', 3
 SUITE_VERSION = '2.2.0'
-SHA256 = '952b383556835001409b8b1d16c984d1ee9241d0a9119aba0f27f3bba4c1f684'
+# Re-pinned when the generator and the writer moved to libm. The earlier pin
+# (952b3835...) had been taken on an AVX-512 machine; machines without
+# AVX-512 wrote ffee70e7... The generator's bytes did not move there; the
+# writer's derived vel_yaw is now rounded from a double arctan2 instead of
+# float32's (one float32 ulp in about 5 % of its values).
+SHA256 = 'a23fa76e7c6bd5f7593613f6e3f01b44317ada9e25878fee2e399ff78773d19b'
 PINNED_WITH = {'numpy': '2.4.6', 'shapely': '2.2.0', 'geos': '3.14.1'}
+
+# The packages whose float64 maths reaches the written bytes.
+PACKAGE = pathlib.Path(generate.__file__).parents[1]
+BYTE_WRITERS = (PACKAGE / 'scenarios', PACKAGE / 'data')
+# NumPy's float64 ufuncs with SIMD kernels whose results are not correctly
+# rounded: the generator takes them from libm. The others with SIMD kernels
+# are exact (IEEE arithmetic, comparisons, min/max, sign, frexp/ldexp), so
+# their kernels cannot change a bit.
+INEXACT = frozenset({
+    'sin', 'cos', 'tan', 'arcsin', 'arccos', 'arctan', 'arctan2', 'sinh',
+    'cosh', 'tanh', 'arcsinh', 'arccosh', 'arctanh', 'exp', 'exp2', 'expm1',
+    'log', 'log2', 'log10', 'log1p', 'cbrt', 'power', 'float_power'})
+EXACT = frozenset({
+    'absolute', 'add', 'subtract', 'multiply', 'divide', 'negative',
+    'maximum', 'minimum', 'fmax', 'fmin', 'equal', 'not_equal', 'less',
+    'less_equal', 'greater', 'greater_equal', 'frexp', 'ldexp', 'argmax',
+    'argmin'})
+
+
+def _nudged(ufunc):
+  """`ufunc`, one ulp up where the project's code calls it: what another
+  CPU's kernel may return. Libraries' own calls are left exact (jax sizes
+  its binary searches by `np.log2` of powers of two)."""
+
+  def call(*args, **kwargs):
+    out = ufunc(*args, **kwargs)
+    caller = sys._getframe(1).f_globals.get('__name__', '')  # pylint: disable=protected-access
+    return np.nextafter(out, np.inf) if caller.startswith('cplanner_jax') else out
+
+  return call
 
 
 def test_pairs_cover_every_registered_family_and_mode():
@@ -47,16 +93,57 @@ def test_pairs_cover_every_registered_family_and_mode():
                         for m in f.modes}
 
 
-def test_generated_bytes_are_pinned(tmp_path, suite_config):
+def test_numpy_simd_ufuncs_are_classified():
+  """Every float64 ufunc that NumPy dispatches to a CPU-specific kernel is
+  known to be exact or routed through libm (a new NumPy may add one)."""
+  dispatched = {
+      name for name, loops in introspect.opt_func_info(
+          signature='float64').items()
+      if any('X86_V4' in t['available'] or 'AVX512' in t['available']
+             for t in loops.values())}
+  assert dispatched, 'opt_func_info lists no AVX-512 kernels at all'
+  assert dispatched <= INEXACT | EXACT, dispatched - INEXACT - EXACT
+
+
+def _sources():
+  return sorted(p for d in BYTE_WRITERS for p in d.rglob('*.py'))
+
+
+def test_byte_writers_take_transcendentals_from_libm():
+  """`np.sin(...)` and the like, or `x ** 3` on arrays, would use NumPy's
+  CPU-specific kernels; only exact powers (2, 0.5) and integer constants
+  are left to `**`."""
+  found = []
+  for path in _sources():
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+      where = f'{path.relative_to(PACKAGE)}:{getattr(node, "lineno", 0)}'
+      if (isinstance(node, ast.Attribute) and node.attr in INEXACT and
+          isinstance(node.value, ast.Name) and node.value.id == 'np'):
+        found.append(f'{where} np.{node.attr}')
+      if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+        exact = (isinstance(node.right, ast.Constant) and
+                 node.right.value in (2, 0.5))
+        constant = isinstance(node.left, ast.Constant)
+        if not (exact or constant):
+          found.append(f'{where} ** {ast.unparse(node.right)}')
+  assert not found, ('use cplanner_jax.data.libm instead: ' +
+                     ', '.join(found))
+
+
+def test_generated_bytes_are_pinned(tmp_path, suite_config, monkeypatch):
   versions = {'numpy': np.__version__, 'shapely': shapely.__version__,
               'geos': shapely.geos_version_string}
   if versions != PINNED_WITH:
     pytest.skip(f'bytes pinned with {PINNED_WITH}, running {versions}')
   assert suite_config.version == SUITE_VERSION, (
       'the suite version changed: re-pin SHA256 for it')
+  for name in INEXACT:
+    monkeypatch.setattr(np, name, _nudged(getattr(np, name)))
   scenarios = [generate.generate_one(family, SPLIT, SEED, index,
                                      suite_config, mode=mode)[0]
                for index, (family, mode) in enumerate(PAIRS)]
   path = tmp_path / 'pinned.tfrecord'
   writer.write_scenarios(str(path), scenarios)
-  assert hashlib.sha256(path.read_bytes()).hexdigest() == SHA256
+  assert hashlib.sha256(path.read_bytes()).hexdigest() == SHA256, (
+      'the generated bytes moved: the generator changed, or it calls one '
+      'of NumPy\'s CPU-specific ufuncs (nudged here by one ulp)')

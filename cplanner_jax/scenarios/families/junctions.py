@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cplanner_jax.data import libm
 from cplanner_jax.data.datatypes import TrafficLightState
 from cplanner_jax.scenarios import agents as agents_lib
 from cplanner_jax.scenarios import behaviours, maps, polyline, traffic
@@ -61,7 +62,7 @@ def _intersection_background(rng, road_map, agents, occ, speed, density,
                                       before=float(rng.uniform(1.0, 8.0)))
         agents.append(agents_lib.pedestrian(rng, route,
                                             float(rng.uniform(0.0, 0.8))))
-    u = np.array([np.cos(k * np.pi / 2), np.sin(k * np.pi / 2)])
+    u = np.array([libm.cos(k * np.pi / 2), libm.sin(k * np.pi / 2)])
     n = np.array([-u[1], u[0]])
     length = junction.spec[k].length
     for lat in (junction.half_in[k] + 2.0, -(junction.half_out[k] + 2.0)):

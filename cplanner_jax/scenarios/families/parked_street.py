@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cplanner_jax.data import libm
 from cplanner_jax.scenarios import agents as agents_lib
 from cplanner_jax.scenarios import maps, polyline, traffic
 from cplanner_jax.scenarios.families.common import (
@@ -29,7 +30,7 @@ def _nudged(route: traffic.Route, s_from: float, s_to: float,
   up = maps.smoothstep((route.s - (s_from - NUDGE_RAMP)) / NUDGE_RAMP)
   down = maps.smoothstep(((s_to + NUDGE_RAMP) - route.s) / NUDGE_RAMP)
   lateral = offset * np.minimum(up, down)
-  normal = np.stack([-np.sin(route.heading), np.cos(route.heading)], -1)
+  normal = np.stack([-libm.sin(route.heading), libm.cos(route.heading)], -1)
   return traffic.Route(route.xy + lateral[:, None] * normal, route.lane1,
                        route.lane1_s, route.lane2, route.lane2_s)
 
@@ -62,7 +63,7 @@ def parked_street(rng, mode):
   agents.append(sdc)
   register(occ, route, s0, sdc, back=12.0, front=van_s - s0 + 20.0)
   xy, head = route.at(van_s)
-  normal = np.array([-np.sin(head), np.cos(head)])
+  normal = np.array([-libm.sin(head), libm.cos(head)])
   lateral = -(w / 2) + protrusion - van_width / 2
   van = traffic.Agent(kind='vehicle', length=van_length, width=van_width,
                       height=float(rng.uniform(2.3, 2.8)),

@@ -16,6 +16,7 @@ import numpy as np
 import shapely
 from shapely import geometry, ops
 
+from cplanner_jax.data import libm
 from cplanner_jax.data.datatypes import MapType
 from cplanner_jax.scenarios import polyline
 from cplanner_jax.scenarios.maps import anchors as anchors_lib
@@ -262,7 +263,7 @@ def _uturn_lane(xs: _CrossSection, book: LaneBook, fwd,
   ang = np.linspace(0.0, np.pi, max(int(np.pi * r / SPACING), 8))
   # Left turn around `centre`: start is at angle h - pi/2 from it.
   phi = h - np.pi / 2 + ang
-  arc = centre + r * np.stack([np.cos(phi), np.sin(phi)], -1)
+  arc = centre + r * np.stack([libm.cos(phi), libm.sin(phi)], -1)
   uturn_id = book.add(arc, priority=0, turn='uturn', in_map=True)
   inner = [seg for seg in fwd[0] if seg[1] == i_u][0][2]
   outer_after = [seg for seg in bwd[-1] if seg[1] == i_u][0][2]
@@ -361,7 +362,7 @@ def _midblock_crosswalk(xs: _CrossSection, book: LaneBook, crosswalk):
     return [], None
   i_c = int(xs.num * crosswalk)
   head = polyline.headings(xs.ref)[i_c]
-  u = np.array([np.cos(head), np.sin(head)])
+  u = np.array([libm.cos(head), libm.sin(head)])
   n = np.array([-u[1], u[0]])
   lo, hi = xs.right_edge[i_c], xs.left_edge[i_c]
   half = CROSSWALK_WIDTH / 2

@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 from shapely import geometry, ops
 
+from cplanner_jax.data import libm
 from cplanner_jax.data.datatypes import MapType, TrafficLightState
 from cplanner_jax.scenarios import polyline
 from cplanner_jax.scenarios.maps import anchors as anchors_lib
@@ -114,7 +115,7 @@ def intersection_map(rng, *, arms=(0, 1, 2, 3), signalled=True,
 def _frame(k):
   """The unit vector along arm `k` (outwards) and its left normal."""
   ang = k * np.pi / 2
-  u = np.array([np.cos(ang), np.sin(ang)])
+  u = np.array([libm.cos(ang), libm.sin(ang)])
   return u, np.array([-u[1], u[0]])
 
 

@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 from shapely import affinity
 
+from cplanner_jax.data import libm
 from cplanner_jax.scenarios import lane_graph
 from cplanner_jax.scenarios.maps import anchors as anchors_lib
 
@@ -54,7 +55,7 @@ class RoadMap:
 
   def transform(self, yaw: float, shift) -> 'RoadMap':
     """Rotates by `yaw` about the origin, then translates by `shift`."""
-    c, s = np.cos(yaw), np.sin(yaw)
+    c, s = libm.cos(yaw), libm.sin(yaw)
     rot = np.array([[c, -s], [s, c]])
     shift = np.asarray(shift, np.float64)
     f = lambda xy: np.asarray(xy) @ rot.T + shift

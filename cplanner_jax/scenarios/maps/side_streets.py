@@ -15,6 +15,7 @@ import dataclasses
 import numpy as np
 from shapely import geometry
 
+from cplanner_jax.data import libm
 from cplanner_jax.data.datatypes import MapType
 from cplanner_jax.scenarios import polyline
 from cplanner_jax.scenarios.maps.geometry import CURB_RADIUS, SPACING, unit
@@ -239,7 +240,7 @@ def build_side_streets(streets, ref, lanes, fwd, bwd, right_edge, left_edge,
   for st in streets:
     i = st.station
     h = heads[i]
-    u = np.array([np.cos(h), np.sin(h)])
+    u = np.array([libm.cos(h), libm.sin(h)])
     n = np.array([-u[1], u[0]])
     kerb = (right_edge if st.side < 0 else left_edge)[i]
     out_dir = st.side * n  # away from the corridor
