@@ -25,8 +25,10 @@ import math
 import numpy as np
 
 
-def _elementwise(scalar_fn):
-  vectorised = np.vectorize(scalar_fn, otypes=[np.float64])
+def _elementwise(scalar_fn, num_args):
+  # frompyfunc: a third of np.vectorize's overhead on the generator's short
+  # arrays (it returns objects, converted once).
+  ufunc = np.frompyfunc(scalar_fn, num_args, 1)
 
   def apply(*args):
     # The ufunc's result dtype (float32 in, float32 out), rounded once from
@@ -34,15 +36,15 @@ def _elementwise(scalar_fn):
     dtype = np.result_type(*args)
     if not np.issubdtype(dtype, np.floating):
       dtype = np.float64
-    return vectorised(*args).astype(dtype)[()]
+    return np.asarray(ufunc(*args)).astype(dtype)[()]
 
   apply.__name__ = scalar_fn.__name__
   apply.__doc__ = f'`math.{scalar_fn.__name__}` over NumPy arrays.'
   return apply
 
 
-sin = _elementwise(math.sin)
-cos = _elementwise(math.cos)
-arccos = _elementwise(math.acos)
-arctan2 = _elementwise(math.atan2)
-power = _elementwise(math.pow)
+sin = _elementwise(math.sin, 1)
+cos = _elementwise(math.cos, 1)
+arccos = _elementwise(math.acos, 1)
+arctan2 = _elementwise(math.atan2, 2)
+power = _elementwise(math.pow, 2)
