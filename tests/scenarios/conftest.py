@@ -8,9 +8,12 @@ from cplanner_jax.data import reader
 from cplanner_jax.scenarios import generate
 from tests import xla_helpers
 
-# The quality tests' suite size (the issue asks for >= 1,000); override with
-# CPLANNER_SUITE_TEST_N for quick local runs.
-SUITE_SIZE = int(os.environ.get('CPLANNER_SUITE_TEST_N', '1000'))
+# The quality tests' suite size. At 1,000 (what the suite's issue asked for)
+# generating it took 1,135 s of a 2,431 s `make test` on the 2-core machine,
+# and CI ran past its 25 minutes; 500 halves that. The 1,000-scenario check
+# is `CPLANNER_SUITE_TEST_N=1000` (it passed at 1,000 on 14f8357, docs/
+# development.md); a smaller value makes a quick local run.
+SUITE_SIZE = int(os.environ.get('CPLANNER_SUITE_TEST_N', '500'))
 
 
 @pytest.fixture(scope='session')

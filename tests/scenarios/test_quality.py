@@ -1,5 +1,6 @@
-"""Quality of a generated suite (>= 1,000 scenarios), scored with the
-simulator's own metrics on the records read back from disk."""
+"""Quality of a generated suite (500 scenarios; `CPLANNER_SUITE_TEST_N=1000`
+for 1,000, see conftest.py), scored with the simulator's own metrics on the
+records read back from disk."""
 
 import collections
 from concurrent import futures
