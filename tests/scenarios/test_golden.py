@@ -94,14 +94,16 @@ def test_pairs_cover_every_registered_family_and_mode():
 
 
 def test_numpy_simd_ufuncs_are_classified():
-  """Every float64 ufunc that NumPy dispatches to a CPU-specific kernel is
-  known to be exact or routed through libm (a new NumPy may add one)."""
+  """Every float64 ufunc that NumPy dispatches to a CPU-specific kernel
+  (beyond its baseline build: AVX2 or AVX-512 on x86-64, SVE and the like
+  elsewhere) is known to be exact or routed through libm (a new NumPy may
+  add one)."""
   dispatched = {
       name for name, loops in introspect.opt_func_info(
           signature='float64').items()
-      if any('X86_V4' in t['available'] or 'AVX512' in t['available']
-             for t in loops.values())}
-  assert dispatched, 'opt_func_info lists no AVX-512 kernels at all'
+      if any(not target.startswith('baseline')
+             for t in loops.values() for target in t['available'].split())}
+  assert dispatched, 'opt_func_info lists no CPU-specific kernels at all'
   assert dispatched <= INEXACT | EXACT, dispatched - INEXACT - EXACT
 
 
